@@ -1,0 +1,114 @@
+"""Local launcher: the full loop without docker -- an embedded zenoh router plus every service, as OS processes.
+
+    python -m services.launcher [--duration S] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
+
+Services whose package has no ``__main__`` yet are reported and skipped. Every child gets the same bus settings
+(``EW2D_ZENOH_*``) pointing at the router. Ctrl-C (or --duration) stops everything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
+from shared.bus.settings import DEFAULT_ROUTER
+from shared.keys import Keys
+from shared.messages import Observation
+
+SERVICES = ("robot_sim", "inference", "alignment", "teleop")
+log = logging.getLogger("ew2d.launcher")
+
+
+def _start_router(listen: str) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", listen],
+                            stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    if "READY" not in line:
+        proc.kill()
+        raise RuntimeError(f"embedded router did not start (said {line!r})")
+    return proc
+
+
+def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
+    """Publish one Observation through the router and receive it back; returns the round trip in ms."""
+    got = threading.Event()
+    with open_session(settings) as session:
+        sub = Subscriber(session, keys.robot_obs("selfcheck"), Observation, lambda m, k: got.set())
+        pub = Publisher(session, keys.robot_obs("selfcheck"), Observation)
+        zeros = np.zeros(24)
+        t0 = time.perf_counter()
+        while not got.is_set() and time.perf_counter() - t0 < timeout:
+            pub.put(Observation.create(robot_id="selfcheck", q=zeros, dq=zeros, last_command=zeros))
+            got.wait(0.1)
+        sub.close()
+        pub.close()
+    if not got.is_set():
+        raise RuntimeError("bus self-check failed: no message came back through the router")
+    return (time.perf_counter() - t0) * 1e3
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
+    ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES))
+    ap.add_argument("--listen", default=DEFAULT_ROUTER, help="router endpoint")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s]
+    unknown = set(wanted) - set(SERVICES)
+    if unknown:
+        ap.error(f"unknown services {sorted(unknown)}; valid: {', '.join(SERVICES)}")
+
+    env = dict(os.environ, EW2D_ZENOH_MODE="peer", EW2D_ZENOH_CONNECT=args.listen, EW2D_ZENOH_MULTICAST="false")
+    os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
+    settings, keys = BusSettings(), Keys.from_env()
+    router = _start_router(args.listen)
+    log.info("embedded router up on %s", args.listen)
+    children: dict[str, subprocess.Popen] = {}
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *a: stop.set())
+    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    try:
+        log.info("bus self-check: round trip through the router in %.1f ms", bus_self_check(settings, keys))
+        for name in wanted:
+            if importlib.util.find_spec(f"services.{name}.__main__") is None:
+                log.warning("service %s is not implemented yet: skipped", name)
+                continue
+            children[name] = subprocess.Popen([sys.executable, "-m", f"services.{name}"], env=env)
+            log.info("started %s (pid %d)", name, children[name].pid)
+        with open_session(settings) as session:
+            watcher = watch_alive(session, keys, lambda s, i, up: log.info("%s/%s %s", s, i, "up" if up else "down"))
+            t0 = time.monotonic()
+            while not stop.is_set() and (args.duration <= 0 or time.monotonic() - t0 < args.duration):
+                for name, proc in children.items():
+                    if proc.poll() is not None:
+                        log.error("service %s exited with code %s", name, proc.returncode)
+                        stop.set()
+                stop.wait(0.5)
+            watcher.undeclare()
+        failed = [n for n, p in children.items() if p.poll() not in (None, 0)]
+        return 1 if failed else 0
+    finally:
+        for proc in [*children.values(), router]:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for proc in [*children.values(), router]:
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        log.info("loop stopped")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""services.robot_sim (see README)."""

@@ -1,0 +1,224 @@
+"""msgpack codec for the messages. Never pickle.
+
+Wire format: a msgpack map of the message's fields (``header.schema`` = {name, version}). numpy arrays travel as
+``{"__ndarray__": true, "data": <bytes>, "dtype": "<f4", "shape": [..]}`` -- openpi-client's convention (keys as
+msgpack bin, as openpi packs them; str keys are accepted too), so its peers interoperate. Images (the fields in
+``Message.IMAGE_FIELDS``) are JPEG-encoded by default as ``{"__image__": "jpeg", "data": <bytes>, "shape": [h, w, 3]}``;
+``image_format="raw"`` sends them as plain ndarrays.
+
+``decode`` validates, in order: size, msgpack framing, structure, schema name and version, ndarray dtype / shape /
+byte length, image decoding, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
+``DecodeError`` whose message names the field and the bad value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import cv2
+import msgpack
+import numpy as np
+from pydantic import ValidationError
+
+from shared.arrays import MAX_IMAGE_SIDE
+from shared.errors import DecodeError
+from shared.messages import MESSAGE_TYPES, Message
+
+M = TypeVar("M", bound=Message)
+
+ALLOWED_DTYPES = frozenset(
+    np.dtype(t).str for t in ("?", "u1", "i1", "<u2", "<i2", "<u4", "<i4", "<u8", "<i8", "<f2", "<f4", "<f8")
+) | {"|b1", "|u1", "|i1"}
+MAX_NDIM = 8
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Size limits enforced by the decoder."""
+
+    max_payload_bytes: int = 64 << 20
+    max_array_bytes: int = 48 << 20
+    max_str_len: int = 1 << 20
+    max_container_len: int = 1 << 16
+
+
+DEFAULT_LIMITS = Limits()
+
+
+# ----------------------------------------------------------------------------------------------- encoding
+def pack_ndarray(a: np.ndarray) -> dict:
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"unsupported dtype {a.dtype} (only bool/int/uint/float arrays travel)")
+    a = np.ascontiguousarray(a)
+    if a.dtype.byteorder == ">":
+        a = a.astype(a.dtype.newbyteorder("<"))
+    return {b"__ndarray__": True, b"data": a.tobytes(), b"dtype": a.dtype.str, b"shape": list(a.shape)}
+
+
+def _default(obj: Any):
+    if isinstance(obj, np.ndarray):
+        return pack_ndarray(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"cannot encode {type(obj).__name__}")
+
+
+def encode_image(img: np.ndarray, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
+    """Encode one RGB uint8 image as the wire's image map (or a raw ndarray map)."""
+    if image_format == "raw":
+        return pack_ndarray(img)
+    if image_format not in ("jpeg", "png"):
+        raise ValueError(f"image_format must be 'jpeg', 'png' or 'raw', got {image_format!r}")
+    bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if image_format == "jpeg" else []
+    ok, buf = cv2.imencode("." + ("jpg" if image_format == "jpeg" else "png"), bgr, params)
+    if not ok:
+        raise ValueError("image encoding failed")
+    return {"__image__": image_format, "data": buf.tobytes(), "shape": list(img.shape)}
+
+
+def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
+    """The msgpack-ready dict of a message (images encoded)."""
+    d = msg.model_dump(by_alias=True)
+    for name in msg.IMAGE_FIELDS:
+        d[name] = {k: encode_image(v, image_format, jpeg_quality) for k, v in d[name].items()}
+    return d
+
+
+def encode(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> bytes:
+    """Serialise a message to msgpack bytes."""
+    return msgpack.packb(to_wire(msg, image_format, jpeg_quality), default=_default, use_bin_type=True)
+
+
+# ----------------------------------------------------------------------------------------------- decoding
+def _key(m: dict, name: str):
+    if name in m:
+        return m[name]
+    return m.get(name.encode())
+
+
+def unpack_ndarray(m: dict, field: str, limits: Limits = DEFAULT_LIMITS) -> np.ndarray:
+    dtype_s, shape, data = _key(m, "dtype"), _key(m, "shape"), _key(m, "data")
+    if isinstance(dtype_s, bytes):
+        dtype_s = dtype_s.decode("ascii", "replace")
+    if not isinstance(dtype_s, str) or dtype_s not in ALLOWED_DTYPES:
+        raise DecodeError(field, "unsupported ndarray dtype", dtype_s)
+    if not isinstance(shape, (list, tuple)) or len(shape) > MAX_NDIM:
+        raise DecodeError(field, f"ndarray shape must be a list of at most {MAX_NDIM} ints", shape)
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
+        raise DecodeError(field, "ndarray shape must hold non-negative ints", shape)
+    if not isinstance(data, bytes):
+        raise DecodeError(field, "ndarray data must be bytes", type(data).__name__)
+    dtype = np.dtype(dtype_s)
+    n = int(np.prod(shape, dtype=np.int64)) if shape else 1
+    if n * dtype.itemsize > limits.max_array_bytes:
+        raise DecodeError(field, f"ndarray larger than {limits.max_array_bytes} bytes", list(shape))
+    if len(data) != n * dtype.itemsize:
+        raise DecodeError(field, f"ndarray data is {len(data)} bytes, shape {list(shape)} of {dtype_s} needs "
+                                 f"{n * dtype.itemsize}")
+    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
+
+
+def decode_image(m: dict, field: str) -> np.ndarray:
+    fmt, data, shape = _key(m, "__image__"), _key(m, "data"), _key(m, "shape")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode("ascii", "replace")
+    if fmt not in ("jpeg", "png"):
+        raise DecodeError(field, "unknown image format", fmt)
+    if not isinstance(data, bytes) or not data:
+        raise DecodeError(field, "image data must be non-empty bytes")
+    if (not isinstance(shape, (list, tuple)) or len(shape) != 3 or shape[2] != 3
+            or not all(isinstance(s, int) and 1 <= s <= MAX_IMAGE_SIDE for s in shape[:2])):
+        raise DecodeError(field, f"image shape must be [h, w, 3] with sides 1..{MAX_IMAGE_SIDE}", shape)
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DecodeError(field, f"not a decodable {fmt} image", f"{len(data)} bytes")
+    if list(bgr.shape) != list(shape):
+        raise DecodeError(field, f"decoded image shape {list(bgr.shape)} differs from declared", list(shape))
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _revive(obj: Any, path: str, limits: Limits) -> Any:
+    """Turn the wire's ndarray/image maps back into arrays, recursively."""
+    if isinstance(obj, dict):
+        if _key(obj, "__ndarray__") is not None:
+            return unpack_ndarray(obj, path, limits)
+        if _key(obj, "__image__") is not None:
+            return decode_image(obj, path)
+        out = {}
+        for k, v in obj.items():
+            if isinstance(k, bytes):
+                k = k.decode("utf-8", "replace")
+            out[k] = _revive(v, f"{path}.{k}" if path else str(k), limits)
+        return out
+    if isinstance(obj, list):
+        return [_revive(v, f"{path}[{i}]", limits) for i, v in enumerate(obj)]
+    return obj
+
+
+def unpack(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
+    """msgpack bytes -> python objects with arrays revived (no schema check)."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise DecodeError("payload", "must be bytes", type(data).__name__)
+    if len(data) > limits.max_payload_bytes:
+        raise DecodeError("payload", f"larger than the limit of {limits.max_payload_bytes} bytes", len(data))
+    if len(data) == 0:
+        raise DecodeError("payload", "is empty")
+    try:
+        raw = msgpack.unpackb(
+            bytes(data), raw=False, strict_map_key=False, max_str_len=limits.max_str_len,
+            max_bin_len=limits.max_payload_bytes, max_array_len=limits.max_container_len,
+            max_map_len=limits.max_container_len, max_ext_len=0,
+        )
+    except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError, TypeError) as e:
+        raise DecodeError("payload", f"not valid msgpack ({type(e).__name__}: {e})") from None
+    return _revive(raw, "", limits)
+
+
+def _schema_of(obj: Any) -> tuple[str, int]:
+    if not isinstance(obj, dict):
+        raise DecodeError("payload", "top level must be a map", type(obj).__name__)
+    header = obj.get("header")
+    if not isinstance(header, dict):
+        raise DecodeError("header", "missing or not a map", header)
+    schema = header.get("schema")
+    if not isinstance(schema, dict):
+        raise DecodeError("header.schema", "missing or not a map", schema)
+    name, version = schema.get("name"), schema.get("version")
+    if not isinstance(name, str):
+        raise DecodeError("header.schema.name", "missing or not a string", name)
+    if not isinstance(version, int) or isinstance(version, bool):
+        raise DecodeError("header.schema.version", "missing or not an int", version)
+    return name, version
+
+
+def validate(obj: Any, expected: type[M] | None = None) -> M:
+    """Validate a revived dict against its schema (checked against ``expected`` when given)."""
+    name, version = _schema_of(obj)
+    cls = MESSAGE_TYPES.get(name)
+    if cls is None:
+        raise DecodeError("header.schema.name", f"unknown schema; known: {', '.join(MESSAGE_TYPES)}", name)
+    if expected is not None and cls is not expected:
+        raise DecodeError("header.schema.name", f"expected {expected.SCHEMA}", name)
+    if version != cls.VERSION:
+        raise DecodeError("header.schema.version", f"unsupported version of {name}; supported: {cls.VERSION}", version)
+    try:
+        return cls.model_validate(obj)
+    except ValidationError as e:
+        err = e.errors()[0]
+        field = ".".join(str(p) for p in err["loc"]) or "payload"
+        raise DecodeError(field, err["msg"], _shown(err.get("input"))) from None
+
+
+def _shown(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return f"array shape={list(v.shape)} dtype={v.dtype}"
+    if isinstance(v, (bytes, dict, list)) and len(v) > 16:
+        return f"{type(v).__name__} of length {len(v)}"
+    return v
+
+
+def decode(data: bytes, expected: type[M] | None = None, limits: Limits = DEFAULT_LIMITS) -> M:
+    """msgpack bytes -> validated message. Raises ``DecodeError`` naming the bad field."""
+    return validate(unpack(data, limits), expected)

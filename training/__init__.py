@@ -1,0 +1,1 @@
+"""Training pipeline: data generation, action space, GeoFormer and policy training, evaluation, metrics."""
