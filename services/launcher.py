@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown services {sorted(unknown)}; valid: {', '.join(SERVICES)}")
 
-    env = dict(os.environ, EW2D_ZENOH_MODE="peer", EW2D_ZENOH_CONNECT=args.listen, EW2D_ZENOH_MULTICAST="false")
+    env = dict(os.environ, EW2D_ZENOH_MODE="client", EW2D_ZENOH_CONNECT=args.listen, EW2D_ZENOH_MULTICAST="false")
     os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
     settings, keys = BusSettings(), Keys.from_env()
     router = _start_router(args.listen)

@@ -1,6 +1,6 @@
 """Zenoh session settings: env vars with the ``EW2D_ZENOH_`` prefix, or a zenoh config file (``ZENOH_CONFIG``).
 
-    EW2D_ZENOH_MODE=peer|client|router        (default peer)
+    EW2D_ZENOH_MODE=client|peer|router        (default client: through the router; peer needs listen endpoints)
     EW2D_ZENOH_CONNECT=tcp/127.0.0.1:7447,...  endpoints to connect to (default: the local embedded router)
     EW2D_ZENOH_LISTEN=tcp/127.0.0.1:0,...      endpoints to listen on (default none)
     EW2D_ZENOH_MULTICAST=false                 multicast scouting (default off: explicit endpoints only)
@@ -35,7 +35,7 @@ def _split(v):
 class BusSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="EW2D_ZENOH_", extra="ignore")
 
-    mode: Literal["peer", "client", "router"] = "peer"
+    mode: Literal["peer", "client", "router"] = "client"
     connect: Annotated[list[str], NoDecode] = Field(default_factory=lambda: [DEFAULT_ROUTER])
     listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
     multicast: bool = False

@@ -1,0 +1,136 @@
+"""Codec: round trips of every message type (hypothesis), JPEG images, openpi-style arrays, and rejections."""
+
+from __future__ import annotations
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from shared import codec
+from shared.errors import DecodeError
+from shared.messages import (
+    ActionChunk, HandInput, JointCommand, Observation, OperatorInput, RobotStatus, SafetyFlags, TakeoverEvent,
+)
+from tests.shared.payloads import assert_same, bad_payloads, example_messages, oversize_payload
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, width=32)
+vec24 = hnp.arrays(np.float32, 24, elements=finite)
+ids = st.from_regex(r"[A-Za-z0-9_.\-]{1,64}", fullmatch=True)
+text = st.text(max_size=200)
+u63 = st.integers(0, (1 << 63) - 1)
+images = st.dictionaries(st.sampled_from(["top", "wrist_left", "wrist_right"]),
+                         hnp.arrays(np.uint8, st.tuples(st.integers(1, 12), st.integers(1, 12), st.just(3))),
+                         max_size=3)
+header_kw = dict(seq=u63, stamp_ns=u63, source=st.text(max_size=128))
+
+
+def _quat():
+    return hnp.arrays(np.float64, 4, elements=st.floats(-1, 1, allow_nan=False)).filter(
+        lambda q: np.linalg.norm(q) > 0.1).map(lambda q: q / np.linalg.norm(q))
+
+
+hands = st.builds(HandInput, pos=hnp.arrays(np.float64, 3, elements=st.floats(-10, 10, allow_nan=False)),
+                  quat_wxyz=_quat(), tracked=st.booleans(),
+                  fingers=hnp.arrays(np.float32, st.integers(1, 32), elements=st.floats(0, 1, width=32)))
+
+STRATEGIES = {
+    Observation: st.builds(Observation.create, robot_id=ids, step=st.integers(0, 1 << 40), q=vec24, dq=vec24,
+                           last_command=vec24, images=images, instruction=st.text(max_size=300),
+                           mode=st.sampled_from(["idle", "policy", "teleop", "hold", "stopped"]), **header_kw),
+    ActionChunk: st.builds(ActionChunk.create, robot_id=ids, obs_seq=u63, obs_stamp_ns=u63,
+                           actions=hnp.arrays(np.float32, st.tuples(st.integers(1, 64), st.just(24)), elements=finite),
+                           dt=st.floats(1e-3, 1.0), policy_id=text, **header_kw),
+    JointCommand: st.builds(JointCommand.create, robot_id=ids, q_target=vec24, **header_kw),
+    TakeoverEvent: st.builds(TakeoverEvent.create, robot_id=ids,
+                             kind=st.sampled_from(["request", "engaged", "released", "rejected"]), reason=text,
+                             operator_id=st.text(max_size=64), **header_kw),
+    OperatorInput: st.builds(OperatorInput.create, operator_id=ids, left=hands, right=hands,
+                             buttons=st.dictionaries(st.text(max_size=32), st.floats(-1, 1), max_size=8), **header_kw),
+    RobotStatus: st.builds(RobotStatus.create, robot_id=ids,
+                           mode=st.sampled_from(["idle", "policy", "teleop", "hold", "stopped"]), tick=u63,
+                           active_chunk_seq=st.none() | u63, safety=st.builds(SafetyFlags),
+                           counters=st.dictionaries(st.text(max_size=64), u63, max_size=8), **header_kw),
+}
+
+
+@pytest.mark.parametrize("msg_type", list(STRATEGIES), ids=lambda t: t.__name__)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(data=st.data())
+def test_every_message_type_round_trips_exactly(msg_type, data):
+    msg = data.draw(STRATEGIES[msg_type])
+    out = codec.decode(codec.encode(msg, image_format="raw"), msg_type)
+    assert_same(msg, out)
+    assert_same(msg, codec.decode(codec.encode(msg, image_format="png")))  # lossless image path, dispatch by schema
+
+
+def test_jpeg_images_round_trip_close_and_smaller():
+    yy, xx = np.mgrid[0:240, 0:320]
+    img = np.stack([xx * 255 // 320, yy * 255 // 240, (xx + yy) * 255 // 560], -1).astype(np.uint8)
+    msg = example_messages()[0].model_copy(update={"images": {"top": img}})
+    jpeg, raw = codec.encode(msg), codec.encode(msg, image_format="raw")
+    out = codec.decode(jpeg, Observation)
+    assert out.images["top"].shape == img.shape and out.images["top"].dtype == np.uint8
+    assert np.abs(out.images["top"].astype(int) - img).mean() < 2.0
+    assert len(jpeg) < len(raw) / 5
+
+
+def test_arrays_use_the_openpi_ndarray_convention():
+    msg = example_messages()[1]
+    raw = msgpack.unpackb(codec.encode(msg), raw=False, strict_map_key=False)
+    arr = raw["actions"]
+    assert arr[b"__ndarray__"] is True and arr[b"dtype"] == "<f4" and arr[b"shape"] == [50, 24]
+    # an openpi-client style decoder (np.ndarray over the buffer) reads it back
+    back = np.ndarray(buffer=arr[b"data"], dtype=np.dtype(arr[b"dtype"]), shape=arr[b"shape"])
+    np.testing.assert_array_equal(back, msg.actions)
+    # and str keys (as other msgpack-numpy peers write them) are accepted by our decoder
+    raw["actions"] = {"__ndarray__": True, "data": arr[b"data"], "dtype": "<f4", "shape": [50, 24]}
+    assert_same(codec.decode(msgpack.packb(raw, use_bin_type=True), ActionChunk), msg)
+
+
+@pytest.mark.parametrize("case,payload,field", bad_payloads(), ids=[c[0] for c in bad_payloads()])
+def test_malformed_payloads_are_rejected_naming_the_field(case, payload, field):
+    with pytest.raises(DecodeError) as e:
+        codec.decode(payload, ActionChunk)
+    assert e.value.field == field, str(e.value)
+    assert str(e.value).startswith(field + ":")
+
+
+def test_oversize_payload_is_rejected_before_parsing():
+    limits = codec.Limits(max_payload_bytes=50_000)
+    with pytest.raises(DecodeError, match=r"payload: larger than the limit of 50000 bytes"):
+        codec.decode(oversize_payload(50_000), ActionChunk, limits)
+
+
+def test_nan_in_state_and_bad_image_are_named():
+    obs = example_messages()[0]
+    wire = codec.to_wire(obs)
+    wire["q"] = np.full(24, np.nan, np.float32)
+    with pytest.raises(DecodeError, match=r"^q: .*NaN"):
+        codec.validate(codec.unpack(msgpack.packb(wire, default=codec._default, use_bin_type=True)))
+    wire = codec.to_wire(obs)
+    wire["images"]["top"]["data"] = b"not a jpeg"
+    with pytest.raises(DecodeError) as e:
+        codec.decode(msgpack.packb(wire, default=codec._default, use_bin_type=True))
+    assert e.value.field == "images.top"
+    wire = codec.to_wire(obs, image_format="raw")
+    wire["images"]["top"] = np.zeros((4, 4, 3), np.float32)  # float image
+    with pytest.raises(DecodeError) as e:
+        codec.decode(msgpack.packb(wire, default=codec._default, use_bin_type=True))
+    assert e.value.field == "images.top"
+
+
+def test_wrong_expected_type_is_rejected():
+    with pytest.raises(DecodeError, match="header.schema.name: expected ew2d.Observation"):
+        codec.decode(codec.encode(example_messages()[2]), Observation)
+
+
+def test_messages_refuse_bad_values_at_construction():
+    with pytest.raises(ValueError, match="q_target"):
+        JointCommand.create(robot_id="r0", q_target=np.zeros(23))
+    with pytest.raises(ValueError, match="quaternion"):
+        HandInput(pos=[0, 0, 0], quat_wxyz=[0, 0, 0, 0])
+    with pytest.raises(ValueError, match="header.schema.name"):
+        JointCommand(header=Observation.header_for(), robot_id="r0", q_target=np.zeros(24))
