@@ -23,13 +23,17 @@ if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
 fi
 stamp="$venv/.ew2d-installed"
-want="$(sha256sum pyproject.toml | cut -d' ' -f1) $extras"
+want="$(cat pyproject.toml scripts/bootstrap.sh | sha256sum | cut -d' ' -f1) $extras"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[bootstrap] installing .[$extras] into $venv (first run takes a few minutes)"
   log=$(mktemp)
   # torch is pinned (==2.13.0) in pyproject; pip takes the CPU wheel when one is available locally.
   if ! { "$venv/bin/python" -m pip install -q --upgrade pip && "$venv/bin/python" -m pip install -q -e ".[$extras]"; } >"$log" 2>&1; then
     grep -v "is ignored" "$log" >&2; echo "[bootstrap] pip install failed" >&2; exit 1
+  fi
+  # openpi-client (for the websocket interop tests) pins numpy<2 in its metadata but runs on numpy 2: no deps.
+  if [[ ",$extras," == *",test,"* ]] && ! "$venv/bin/python" -m pip install -q --no-deps openpi-client==0.1.2 >"$log" 2>&1; then
+    grep -v "is ignored" "$log" >&2; echo "[bootstrap] pip install openpi-client failed" >&2; exit 1
   fi
   rm -f "$log"
   "$venv/bin/python" -c "import shared, zenoh, msgpack, pydantic, cv2, pyarrow" \

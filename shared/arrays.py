@@ -12,7 +12,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BeforeValidator, PlainSerializer, WithJsonSchema
 
-MAX_IMAGE_SIDE = 4096
+from shared.images import MAX_IMAGE_SIDE, EncodedImage
 
 
 def _check_shape(a: np.ndarray, shape: tuple[int | None, ...], bounds: tuple[int, int] | None) -> None:
@@ -35,7 +35,13 @@ def _fmt(shape: tuple[int | None, ...]) -> str:
 def _validator(shape, dtype, finite: bool, bounds):
     dtype = np.dtype(dtype)
 
+    fixed = None not in shape
+
     def validate(v: Any) -> np.ndarray:
+        if fixed and type(v) is np.ndarray and v.dtype == dtype and v.shape == shape:  # fast path (decoded wire)
+            if finite and dtype.kind == "f" and not np.isfinite(v).all():
+                raise ValueError("contains NaN or Inf")
+            return v
         if isinstance(v, np.ndarray):
             a = v
         elif isinstance(v, (list, tuple)):
@@ -71,14 +77,16 @@ def array_field(shape: tuple[int | None, ...], dtype=np.float32, *, finite: bool
     ]
 
 
-def _image_validator(v: Any) -> np.ndarray:
-    a = _validator((None, None, 3), np.uint8, False, (1, MAX_IMAGE_SIDE))(v)
-    return a
+_pixels = _validator((None, None, 3), np.uint8, False, (1, MAX_IMAGE_SIDE))
 
 
+def _image_validator(v: Any) -> np.ndarray | EncodedImage:
+    return v if isinstance(v, EncodedImage) else _pixels(v)
+
+
+# One image: an RGB uint8 (H, W, 3) array, or an EncodedImage still in its wire form (decoded lazily).
 Image = Annotated[
-    np.ndarray,
+    Any,
     BeforeValidator(_image_validator),
-    PlainSerializer(lambda a: np.asarray(a).tolist(), when_used="json"),
     WithJsonSchema({"type": "array", "description": f"uint8 RGB image (H, W, 3), sides 1..{MAX_IMAGE_SIDE}"}),
 ]

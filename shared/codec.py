@@ -1,28 +1,29 @@
 """msgpack codec for the messages. Never pickle.
 
 Wire format: a msgpack map of the message's fields (``header.schema`` = {name, version}). numpy arrays travel as
-``{"__ndarray__": true, "data": <bytes>, "dtype": "<f4", "shape": [..]}`` -- openpi-client's convention (keys as
-msgpack bin, as openpi packs them; str keys are accepted too), so its peers interoperate. Images (the fields in
-``Message.IMAGE_FIELDS``) are JPEG-encoded by default as ``{"__image__": "jpeg", "data": <bytes>, "shape": [h, w, 3]}``;
+``{"__ndarray__": true, "data": <bytes>, "dtype": "<f4", "shape": [..]}`` -- openpi-client's convention (marker keys
+as msgpack bin, as openpi packs them, so no str key of a user's dict can be mistaken for one), so openpi peers
+interoperate (its ``__npgeneric__`` scalars are read too). Images (the fields in
+``Message.IMAGE_FIELDS``) are JPEG-encoded by default as ``{b"__image__": "jpeg", b"data": <bytes>, b"shape": [h, w, 3]}``;
 ``image_format="raw"`` sends them as plain ndarrays.
 
 ``decode`` validates, in order: size, msgpack framing, structure, schema name and version, ndarray dtype / shape /
-byte length, image decoding, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
+byte length, image headers, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
 ``DecodeError`` whose message names the field and the bad value.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-import cv2
 import msgpack
 import numpy as np
 from pydantic import ValidationError
 
-from shared.arrays import MAX_IMAGE_SIDE
 from shared.errors import DecodeError
+from shared.images import EncodedImage, ImageSet, encode_pixels
 from shared.messages import MESSAGE_TYPES, Message
 
 M = TypeVar("M", bound=Message)
@@ -64,25 +65,25 @@ def _default(obj: Any):
     raise TypeError(f"cannot encode {type(obj).__name__}")
 
 
-def encode_image(img: np.ndarray, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
-    """Encode one RGB uint8 image as the wire's image map (or a raw ndarray map)."""
+def encode_image(img: np.ndarray | EncodedImage, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
+    """One image as the wire's image map (or a raw ndarray map). Compressed bytes pass through unchanged."""
+    if isinstance(img, EncodedImage):
+        if img.format == image_format:
+            return {b"__image__": img.format, b"data": img.data, b"shape": list(img.shape)}
+        img = img.pixels()
     if image_format == "raw":
         return pack_ndarray(img)
-    if image_format not in ("jpeg", "png"):
-        raise ValueError(f"image_format must be 'jpeg', 'png' or 'raw', got {image_format!r}")
-    bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)
-    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if image_format == "jpeg" else []
-    ok, buf = cv2.imencode("." + ("jpg" if image_format == "jpeg" else "png"), bgr, params)
-    if not ok:
-        raise ValueError("image encoding failed")
-    return {"__image__": image_format, "data": buf.tobytes(), "shape": list(img.shape)}
+    return {b"__image__": image_format, b"data": encode_pixels(img, image_format, jpeg_quality),
+            b"shape": list(img.shape)}
 
 
 def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
     """The msgpack-ready dict of a message (images encoded)."""
     d = msg.model_dump(by_alias=True)
     for name in msg.IMAGE_FIELDS:
-        d[name] = {k: encode_image(v, image_format, jpeg_quality) for k, v in d[name].items()}
+        images = d[name]
+        raw = images._items if isinstance(images, ImageSet) else images
+        d[name] = {k: encode_image(v, image_format, jpeg_quality) for k, v in raw.items()}
     return d
 
 
@@ -92,68 +93,77 @@ def encode(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> 
 
 
 # ----------------------------------------------------------------------------------------------- decoding
-def _key(m: dict, name: str):
-    if name in m:
-        return m[name]
-    return m.get(name.encode())
+_CONTAINERS = (dict, list)
+
+
+def _key(m: dict, name: str, bname: bytes):
+    v = m.get(bname)
+    return m.get(name) if v is None else v
+
+
+def _path(parts: tuple) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
 
 
 def unpack_ndarray(m: dict, field: str, limits: Limits = DEFAULT_LIMITS) -> np.ndarray:
-    dtype_s, shape, data = _key(m, "dtype"), _key(m, "shape"), _key(m, "data")
-    if isinstance(dtype_s, bytes):
+    dtype_s, shape, data = _key(m, "dtype", b"dtype"), _key(m, "shape", b"shape"), _key(m, "data", b"data")
+    if type(dtype_s) is bytes:
         dtype_s = dtype_s.decode("ascii", "replace")
-    if not isinstance(dtype_s, str) or dtype_s not in ALLOWED_DTYPES:
+    if type(dtype_s) is not str or dtype_s not in ALLOWED_DTYPES:
         raise DecodeError(field, "unsupported ndarray dtype", dtype_s)
-    if not isinstance(shape, (list, tuple)) or len(shape) > MAX_NDIM:
+    if type(shape) not in (list, tuple) or len(shape) > MAX_NDIM:
         raise DecodeError(field, f"ndarray shape must be a list of at most {MAX_NDIM} ints", shape)
-    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
+    if not all(type(n) is int and n >= 0 for n in shape):
         raise DecodeError(field, "ndarray shape must hold non-negative ints", shape)
-    if not isinstance(data, bytes):
+    if type(data) is not bytes:
         raise DecodeError(field, "ndarray data must be bytes", type(data).__name__)
     dtype = np.dtype(dtype_s)
-    n = int(np.prod(shape, dtype=np.int64)) if shape else 1
-    if n * dtype.itemsize > limits.max_array_bytes:
+    nbytes = math.prod(shape) * dtype.itemsize
+    if nbytes > limits.max_array_bytes:
         raise DecodeError(field, f"ndarray larger than {limits.max_array_bytes} bytes", list(shape))
-    if len(data) != n * dtype.itemsize:
-        raise DecodeError(field, f"ndarray data is {len(data)} bytes, shape {list(shape)} of {dtype_s} needs "
-                                 f"{n * dtype.itemsize}")
+    if len(data) != nbytes:
+        raise DecodeError(field, f"ndarray data is {len(data)} bytes, shape {list(shape)} of {dtype_s} needs {nbytes}")
     return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
 
 
-def decode_image(m: dict, field: str) -> np.ndarray:
-    fmt, data, shape = _key(m, "__image__"), _key(m, "data"), _key(m, "shape")
-    if isinstance(fmt, bytes):
+def unpack_npgeneric(m: dict, field: str):
+    """openpi-client's numpy-scalar map -> a python scalar."""
+    dtype_s, data = _key(m, "dtype", b"dtype"), _key(m, "data", b"data")
+    if type(dtype_s) is bytes:
+        dtype_s = dtype_s.decode("ascii", "replace")
+    if type(dtype_s) is not str or dtype_s not in ALLOWED_DTYPES or type(data) not in (int, float, bool):
+        raise DecodeError(field, "bad numpy scalar", dtype_s)
+    return np.dtype(dtype_s).type(data).item()
+
+
+def decode_image(m: dict, field: str) -> EncodedImage:
+    """The wire's image map -> EncodedImage (header checked against the declared shape; pixels decoded lazily)."""
+    fmt, data, shape = _key(m, "__image__", b"__image__"), _key(m, "data", b"data"), _key(m, "shape", b"shape")
+    if type(fmt) is bytes:
         fmt = fmt.decode("ascii", "replace")
-    if fmt not in ("jpeg", "png"):
-        raise DecodeError(field, "unknown image format", fmt)
-    if not isinstance(data, bytes) or not data:
-        raise DecodeError(field, "image data must be non-empty bytes")
-    if (not isinstance(shape, (list, tuple)) or len(shape) != 3 or shape[2] != 3
-            or not all(isinstance(s, int) and 1 <= s <= MAX_IMAGE_SIDE for s in shape[:2])):
-        raise DecodeError(field, f"image shape must be [h, w, 3] with sides 1..{MAX_IMAGE_SIDE}", shape)
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DecodeError(field, f"not a decodable {fmt} image", f"{len(data)} bytes")
-    if list(bgr.shape) != list(shape):
-        raise DecodeError(field, f"decoded image shape {list(bgr.shape)} differs from declared", list(shape))
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return EncodedImage(data, fmt, shape, field)
 
 
-def _revive(obj: Any, path: str, limits: Limits) -> Any:
-    """Turn the wire's ndarray/image maps back into arrays, recursively."""
-    if isinstance(obj, dict):
-        if _key(obj, "__ndarray__") is not None:
-            return unpack_ndarray(obj, path, limits)
-        if _key(obj, "__image__") is not None:
-            return decode_image(obj, path)
-        out = {}
+def _revive(obj: Any, parts: tuple, limits: Limits) -> Any:
+    """Turn the wire's ndarray/image maps back into arrays, in place (only containers are visited)."""
+    if type(obj) is dict:
+        # markers are msgpack *bin* keys (openpi's convention), so no str key of a user's dict can collide
+        if b"__ndarray__" in obj:
+            return unpack_ndarray(obj, _path(parts), limits)
+        if b"__image__" in obj:
+            return decode_image(obj, _path(parts))
+        if b"__npgeneric__" in obj:
+            return unpack_npgeneric(obj, _path(parts))
         for k, v in obj.items():
-            if isinstance(k, bytes):
-                k = k.decode("utf-8", "replace")
-            out[k] = _revive(v, f"{path}.{k}" if path else str(k), limits)
-        return out
-    if isinstance(obj, list):
-        return [_revive(v, f"{path}[{i}]", limits) for i, v in enumerate(obj)]
+            if type(v) in _CONTAINERS:
+                obj[k] = _revive(v, (*parts, k), limits)
+        return obj
+    for i, v in enumerate(obj):
+        if type(v) in _CONTAINERS:
+            obj[i] = _revive(v, (*parts, i), limits)
     return obj
 
 
@@ -173,7 +183,7 @@ def unpack(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
         )
     except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError, TypeError) as e:
         raise DecodeError("payload", f"not valid msgpack ({type(e).__name__}: {e})") from None
-    return _revive(raw, "", limits)
+    return _revive(raw, (), limits) if type(raw) in _CONTAINERS else raw
 
 
 def _schema_of(obj: Any) -> tuple[str, int]:

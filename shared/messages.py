@@ -10,10 +10,11 @@ import time
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_validator, model_validator
 
 from shared.action_layout import ACTION_DIM, CONTROL_DT, HORIZON
 from shared.arrays import Image, array_field
+from shared.images import ImageSet
 
 MAX_HORIZON = 1024  # hard cap on chunk length accepted by decoders
 Id = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")]
@@ -86,9 +87,25 @@ class Observation(Message):
     q: Vec24
     dq: Vec24
     last_command: Vec24
-    images: dict[Id, Image] = Field(default_factory=dict, max_length=8)
+    images: dict[Id, Image] = Field(default_factory=dict, max_length=8)  # an ImageSet once validated
     instruction: Annotated[str, Field(max_length=1024)] = ""
     mode: Mode = "idle"
+
+    @field_validator("images", mode="before")
+    @classmethod
+    def _keep_encoded(cls, v):
+        return dict(v._items) if isinstance(v, ImageSet) else v  # don't decode pixels just to re-validate
+
+    @field_validator("images", mode="after")
+    @classmethod
+    def _as_image_set(cls, v: dict) -> ImageSet:
+        return ImageSet(v)
+
+    @field_serializer("images")
+    def _dump_images(self, v: ImageSet, info):
+        if info.mode == "json":
+            return {k: np.asarray(v[k]).tolist() for k in v}
+        return v
 
 
 class ActionChunk(Message):
@@ -136,7 +153,7 @@ class HandInput(_Model):
         n = float(np.linalg.norm(q))
         if not 0.9 < n < 1.1:
             raise ValueError(f"quaternion must be (near) unit length, norm is {n:.4g}")
-        return q / n
+        return q if abs(n - 1.0) < 1e-9 else q / n  # idempotent: a decoded unit quaternion stays bit-exact
 
 
 class OperatorInput(Message):

@@ -6,14 +6,15 @@ import os
 import time
 import uuid
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
-import cv2
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from shared.action_layout import ACTION_DIM
+from shared.images import ImageSet, encode_pixels
 from shared.episodes.format import (
     CAMERA_NAME, EPISODE_DIR, PARTIAL_PREFIX, SOURCES, EpisodeFormatError, episode_dirname, fsync_path,
     write_json_durable,
@@ -51,7 +52,7 @@ class EpisodeWriter:
         self.path = episodes_dir / f"{PARTIAL_PREFIX}{uuid.uuid4().hex}"
         self.path.mkdir(parents=True)
         self._ext = ".jpg" if image_format == "jpeg" else ".png"
-        self._params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if image_format == "jpeg" else []
+        self._quality = int(jpeg_quality)
         self.meta: dict[str, Any] = {
             "source": source, "instruction": instruction, "task": task, "image_format": image_format,
             "started_ns": time.time_ns(), **(meta or {}),
@@ -65,7 +66,7 @@ class EpisodeWriter:
     def __len__(self) -> int:
         return len(self._cols["step"])
 
-    def add_step(self, *, q, action, images: dict[str, np.ndarray] | None = None, dq=None,
+    def add_step(self, *, q, action, images: Mapping[str, np.ndarray] | None = None, dq=None,
                  intervention: bool = False, instruction: str | None = None, stamp_ns: int | None = None) -> int:
         """Append one step (o_t, l, q_t, A_t). Frames are written to disk at once. Returns the step index."""
         if self.committed_path is not None:
@@ -75,27 +76,21 @@ class EpisodeWriter:
         dqv = None if dq is None else _vec("dq", dq)
         cams = tuple(sorted(images))
         if self._cameras is None:
-            for c in cams:
-                if not CAMERA_NAME.match(c):
-                    raise EpisodeFormatError(f"bad camera name {c!r}")
-            self._cameras, self._has_dq = cams, dqv is not None
-        if cams != self._cameras:
+            bad = [c for c in cams if not CAMERA_NAME.match(c)]
+            if bad:
+                raise EpisodeFormatError(f"bad camera names {bad}")
+        elif cams != self._cameras:
             raise EpisodeFormatError(f"step cameras {cams} differ from the episode's {self._cameras}")
-        if (dqv is not None) != self._has_dq:
+        elif (dqv is not None) != self._has_dq:
             raise EpisodeFormatError("dq must be given at every step or at none")
-        for c, img in images.items():
-            img = np.asarray(img)
-            if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
-                raise EpisodeFormatError(f"image {c!r} must be uint8 (H, W, 3) RGB, got {img.dtype} {img.shape}")
+        encoded = {c: self._encode(c, images) for c in cams}  # all validated before anything is written
+        if self._cameras is None:
+            self._cameras, self._has_dq = cams, dqv is not None
         step = len(self)
-        for c, img in images.items():
+        for c, data in encoded.items():
             d = self.path / "frames" / c
             d.mkdir(parents=True, exist_ok=True)
-            ok, buf = cv2.imencode(self._ext, cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR),
-                                   self._params)
-            if not ok:
-                raise EpisodeFormatError(f"could not encode image {c!r}")
-            (d / f"{step:06d}{self._ext}").write_bytes(buf.tobytes())
+            (d / f"{step:06d}{self._ext}").write_bytes(data)
         cols = self._cols
         cols["step"].append(step)
         cols["stamp_ns"].append(time.time_ns() if stamp_ns is None else int(stamp_ns))
@@ -105,6 +100,15 @@ class EpisodeWriter:
         cols["intervention"].append(bool(intervention))
         cols["instruction"].append(self.meta["instruction"] if instruction is None else str(instruction))
         return step
+
+    def _encode(self, camera: str, images) -> bytes:
+        enc = images.encoded(camera) if isinstance(images, ImageSet) else None
+        if enc is not None and enc.format == self.meta["image_format"]:
+            return enc.data  # the frame as it arrived on the wire: no second lossy encode
+        img = np.asarray(images[camera])
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+            raise EpisodeFormatError(f"image {camera!r} must be uint8 (H, W, 3) RGB, got {img.dtype} {img.shape}")
+        return encode_pixels(img, self.meta["image_format"], self._quality)
 
     def set_meta(self, **fields) -> None:
         """Add episode-level metadata (e.g. success, score); JSON-serialisable values."""

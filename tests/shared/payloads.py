@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import msgpack
 import numpy as np
 
@@ -37,8 +39,8 @@ def assert_same(a, b) -> None:
     if isinstance(a, Message):
         assert type(a) is type(b)
         a, b = a.model_dump(by_alias=True), b.model_dump(by_alias=True)
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and set(a) == set(b), (a.keys(), getattr(b, "keys", lambda: b)())
+    if isinstance(a, Mapping):
+        assert isinstance(b, Mapping) and set(a) == set(b), (list(a), list(b))
         for k in a:
             assert_same(a[k], b[k])
     elif isinstance(a, np.ndarray):

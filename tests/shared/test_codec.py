@@ -85,9 +85,10 @@ def test_arrays_use_the_openpi_ndarray_convention():
     # an openpi-client style decoder (np.ndarray over the buffer) reads it back
     back = np.ndarray(buffer=arr[b"data"], dtype=np.dtype(arr[b"dtype"]), shape=arr[b"shape"])
     np.testing.assert_array_equal(back, msg.actions)
-    # and str keys (as other msgpack-numpy peers write them) are accepted by our decoder
+    # markers are bin keys only: a str-keyed look-alike is a plain map (and fails as "not an array")
     raw["actions"] = {"__ndarray__": True, "data": arr[b"data"], "dtype": "<f4", "shape": [50, 24]}
-    assert_same(codec.decode(msgpack.packb(raw, use_bin_type=True), ActionChunk), msg)
+    with pytest.raises(DecodeError, match="^actions: .*expected an array"):
+        codec.decode(msgpack.packb(raw, use_bin_type=True), ActionChunk)
 
 
 @pytest.mark.parametrize("case,payload,field", bad_payloads(), ids=[c[0] for c in bad_payloads()])
@@ -111,7 +112,7 @@ def test_nan_in_state_and_bad_image_are_named():
     with pytest.raises(DecodeError, match=r"^q: .*NaN"):
         codec.validate(codec.unpack(msgpack.packb(wire, default=codec._default, use_bin_type=True)))
     wire = codec.to_wire(obs)
-    wire["images"]["top"]["data"] = b"not a jpeg"
+    wire["images"]["top"][b"data"] = b"not a jpeg"
     with pytest.raises(DecodeError) as e:
         codec.decode(msgpack.packb(wire, default=codec._default, use_bin_type=True))
     assert e.value.field == "images.top"
@@ -134,3 +135,50 @@ def test_messages_refuse_bad_values_at_construction():
         HandInput(pos=[0, 0, 0], quat_wxyz=[0, 0, 0, 0])
     with pytest.raises(ValueError, match="header.schema.name"):
         JointCommand(header=Observation.header_for(), robot_id="r0", q_target=np.zeros(24))
+
+
+def _smooth(h=48, w=64):
+    yy, xx = np.mgrid[0:h, 0:w]
+    return np.stack([xx * 4, yy * 5, xx + yy], -1).astype(np.uint8)
+
+
+def test_decoded_images_stay_compressed_and_pass_through_byte_for_byte():
+    obs = example_messages()[0].model_copy(update={"images": {"top": _smooth()}})
+    wire1 = codec.encode(obs)
+    out = codec.decode(wire1, Observation)
+    enc = out.images.encoded("top")
+    assert enc is not None and enc.format == "jpeg" and enc._pixels is None  # nothing decoded yet
+    assert codec.encode(out) == wire1  # forwarded with the same JPEG bytes: no second lossy encode
+    assert out.images["top"].shape == (48, 64, 3) and enc._pixels is not None
+    again = Observation.create(robot_id="r1", q=out.q, dq=out.dq, last_command=out.q, images=out.images)
+    assert again.images.encoded("top") is enc  # building a new message from it keeps the encoded form
+    with pytest.raises(TypeError):
+        out.images["top"] = _smooth()  # read-only mapping
+
+
+def test_image_header_must_match_the_declared_shape_and_a_bad_body_fails_on_access():
+    obs = example_messages()[0].model_copy(update={"images": {"top": _smooth()}})
+    wire = codec.to_wire(obs)
+    wire["images"]["top"][b"shape"] = [48, 65, 3]
+    with pytest.raises(DecodeError, match=r"^images.top: jpeg header says 48x64x3"):
+        codec.decode(msgpack.packb(wire, default=codec._default, use_bin_type=True))
+    wire = codec.to_wire(obs)
+    data = wire["images"]["top"][b"data"]
+    wire["images"]["top"][b"data"] = data[: data.index(b"\xff\xda")] + b"\xff\xd9"  # headers, no scan data
+    out = codec.decode(msgpack.packb(wire, default=codec._default, use_bin_type=True))  # header is fine
+    with pytest.raises(DecodeError) as e:
+        out.images["top"]
+    assert e.value.field == "images.top" and "not a decodable image" in str(e.value)
+
+
+def test_openpi_client_packer_output_is_readable():
+    from openpi_client import msgpack_numpy
+
+    msg = example_messages()[2]
+    d = codec.to_wire(msg)
+    d["header"]["seq"] = np.int64(3)  # numpy scalars travel as __npgeneric__ maps in openpi's packer
+    out = codec.decode(msgpack_numpy.packb(d), JointCommand)
+    assert out.header.seq == 3
+    np.testing.assert_array_equal(out.q_target, msg.q_target)
+    back = msgpack_numpy.unpackb(codec.encode(msg))  # and openpi's unpacker reads ours
+    np.testing.assert_array_equal(back["q_target"], msg.q_target)

@@ -125,3 +125,18 @@ def test_sigkill_mid_episode_leaves_every_earlier_episode_loadable(tmp_path):
             seen_k.append(k)
     # the killed, uncommitted episodes are kept aside as partial folders, never read as episodes
     assert all(p.name.startswith(".partial-") for p in store.partial_episodes())
+
+
+def test_observations_from_the_wire_are_recorded_with_their_original_jpeg_bytes(tmp_path):
+    from shared import codec
+    from shared.messages import Observation
+    from tests.shared.payloads import example_messages
+
+    yy, xx = np.mgrid[0:24, 0:32]
+    img = np.stack([xx * 8, yy * 10, xx + yy], -1).astype(np.uint8)
+    obs = codec.decode(codec.encode(example_messages()[0].model_copy(update={"images": {"top": img}})), Observation)
+    store = EpisodeStore(tmp_path)
+    with store.begin_episode(source="R") as w:
+        w.add_step(q=obs.q, action=obs.last_command, images=obs.images)
+    stored = (store.load(0).frame_path("top", 0)).read_bytes()
+    assert stored == obs.images.encoded("top").data

@@ -1,0 +1,157 @@
+"""Transport benchmark: Observation round trip through the project's codec + bus vs raw zenoh, same run.
+
+An Observation with three 240x320 JPEG images plus state goes A -> B -> A between two OS processes over zenoh
+(peer to peer on 127.0.0.1, multicast off):
+  - typed: A publishes with shared.bus.Publisher; B decodes and validates it (shared.bus.Subscriber) and
+    re-publishes it; A decodes and validates the echo.
+  - raw:   the same encoded bytes, zenoh put/subscribe only, no decoding.
+Batches of the two alternate so machine noise hits both alike. Also reported: JPEG encode/decode of the three
+frames (the cost a producer / a pixel consumer pays once, outside the transport).
+
+    .venv/bin/python bench/transport.py [--n 400]
+Last line: one JSON object of the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shared import codec
+from shared.bus import BusSettings, Publisher, Subscriber, open_session
+from shared.images import decode_pixels, encode_pixels
+from shared.keys import Keys
+from shared.messages import Observation
+
+HERE = Path(__file__).resolve().parent
+
+
+def scene(seed: int) -> np.ndarray:
+    """A 240x320 RGB frame with smooth regions, edges and texture (JPEG-compresses like a camera image)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:240, 0:320].astype(np.float32)
+    img = np.stack([xx / 320 * 200, yy / 240 * 180, (xx + yy) / 560 * 150], -1)
+    for _ in range(12):
+        x, y, w, h = rng.integers(0, 280), rng.integers(0, 200), rng.integers(10, 80), rng.integers(10, 60)
+        img[y:y + h, x:x + w] = rng.uniform(0, 255, 3)
+    img += rng.normal(0, 6, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def pct(xs, q) -> float:
+    return float(np.percentile(np.asarray(xs) * 1e3, q))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=400, help="round trips per path")
+    ap.add_argument("--batch", type=int, default=25)
+    args = ap.parse_args()
+
+    frames = {c: scene(i) for i, c in enumerate(("top", "wrist_left", "wrist_right"))}
+    z = np.zeros(24)
+    # JPEG cost outside the transport
+    t0 = time.perf_counter()
+    for _ in range(20):
+        enc = {c: encode_pixels(f, "jpeg", 90) for c, f in frames.items()}
+    jpeg_enc = (time.perf_counter() - t0) / 20
+    t0 = time.perf_counter()
+    for _ in range(20):
+        for c, b in enc.items():
+            decode_pixels(b, c, (240, 320, 3))
+    jpeg_dec = (time.perf_counter() - t0) / 20
+
+    # the observation as a robot publishes it: frames compressed once, state vectors fresh
+    obs0 = codec.decode(codec.encode(Observation.create(robot_id="bench", q=z, dq=z, last_command=z, images=frames,
+                                                        instruction="open the box", mode="policy")), Observation)
+    payload = codec.encode(obs0)
+
+    port = free_port()
+    settings = BusSettings(mode="peer", listen=[f"tcp/127.0.0.1:{port}"], connect=[], multicast=False)
+    with open_session(settings) as session:
+        echo = subprocess.Popen([sys.executable, str(HERE / "transport_echo.py"), f"tcp/127.0.0.1:{port}"],
+                                stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+        try:
+            assert "READY" in echo.stdout.readline()
+            got, ev = {}, threading.Event()
+
+            def on_raw(sample):
+                got["raw"] = time.perf_counter()
+                ev.set()
+
+            def on_typed(msg, key):
+                got["typed"] = msg.header.seq
+                ev.set()
+
+            session.declare_subscriber("ew2dbench/raw/pong", on_raw)
+            Subscriber(session, "ew2dbench/typed/pong", Observation, on_typed)
+            raw_pub = session.declare_publisher("ew2dbench/raw/ping")
+            typed_pub = Publisher(session, Keys().robot_obs("bench"), Observation, drop_when_congested=False)
+            time.sleep(0.5)
+
+            def raw_rt() -> float:
+                ev.clear()
+                t = time.perf_counter()
+                raw_pub.put(payload)
+                if not ev.wait(2.0):
+                    raise RuntimeError("raw echo lost")
+                return time.perf_counter() - t
+
+            seq = [0]
+
+            def typed_rt() -> float:
+                seq[0] += 1
+                obs = obs0.model_copy(update={"header": obs0.header.model_copy(update={"seq": seq[0]})})
+                ev.clear()
+                t = time.perf_counter()
+                typed_pub.put(obs)
+                while got.get("typed") != seq[0]:
+                    if not ev.wait(2.0):
+                        raise RuntimeError("typed echo lost")
+                    ev.clear()
+                return time.perf_counter() - t
+
+            for _ in range(30):
+                raw_rt(), typed_rt()
+            raw, typed = [], []
+            while len(raw) < args.n:
+                raw += [raw_rt() for _ in range(args.batch)]
+                typed += [typed_rt() for _ in range(args.batch)]
+        finally:
+            echo.terminate()
+            echo.wait(5)
+
+    fig = {
+        "payload_kb": round(len(payload) / 1024, 1),
+        "bus_rt_ms_p50": round(pct(typed, 50), 3), "bus_rt_ms_p99": round(pct(typed, 99), 3),
+        "raw_rt_ms_p50": round(pct(raw, 50), 3), "raw_rt_ms_p99": round(pct(raw, 99), 3),
+        "ratio_p50": round(pct(typed, 50) / pct(raw, 50), 3), "ratio_p99": round(pct(typed, 99) / pct(raw, 99), 3),
+        "jpeg_encode_3_ms": round(jpeg_enc * 1e3, 3), "jpeg_decode_3_ms": round(jpeg_dec * 1e3, 3),
+        "n": len(raw),
+    }
+    print(f"Observation with 3x240x320 JPEG + state: {fig['payload_kb']} KiB, {fig['n']} round trips per path")
+    print(f"  codec+bus  p50 {fig['bus_rt_ms_p50']:.3f} ms   p99 {fig['bus_rt_ms_p99']:.3f} ms")
+    print(f"  raw zenoh  p50 {fig['raw_rt_ms_p50']:.3f} ms   p99 {fig['raw_rt_ms_p99']:.3f} ms")
+    print(f"  ratio      p50 {fig['ratio_p50']:.2f}        p99 {fig['ratio_p99']:.2f}   (target p50 <= 1.3)")
+    print(f"  outside the transport: JPEG encode of the 3 frames {fig['jpeg_encode_3_ms']:.2f} ms, "
+          f"decode {fig['jpeg_decode_3_ms']:.2f} ms")
+    print(json.dumps(fig))
+
+
+if __name__ == "__main__":
+    main()

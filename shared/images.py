@@ -1,0 +1,138 @@
+"""Camera images in messages: RGB uint8 (H, W, 3), JPEG on the wire by default, decoded lazily.
+
+``ImageSet`` is the read-only mapping behind ``Observation.images``. A message decoded from the wire keeps each
+image's compressed bytes and decodes the pixels on first access (then caches them), so a service that only
+forwards or records observations never pays for a decode -- and re-publishing or recording passes the original
+JPEG bytes through, with no second lossy encode. At decode time the image header is parsed and checked against
+the declared shape; a body that fails to decode raises ``DecodeError`` naming the image on first access.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator, Mapping
+from typing import Any
+
+import cv2
+import numpy as np
+
+from shared.errors import DecodeError
+
+MAX_IMAGE_SIDE = 4096
+_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+
+
+def image_header_shape(data: bytes, fmt: str) -> tuple[int, int, int] | None:
+    """(h, w, channels) read from a JPEG SOF or PNG IHDR header, without decoding; None if not found."""
+    if fmt == "png":
+        if len(data) >= 26 and data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR":
+            w, h = struct.unpack(">II", data[16:24])
+            channels = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(data[25], 0)
+            return h, w, channels
+        return None
+    if data[:2] != b"\xff\xd8":
+        return None
+    i, n = 2, len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2:i + 4])
+        if marker in _JPEG_SOF:
+            if i + 10 > n:
+                return None
+            h, w = struct.unpack(">HH", data[i + 5:i + 9])
+            return h, w, data[i + 9]
+        if marker == 0xDA or length < 2:  # start of scan before any frame header
+            return None
+        i += 2 + length
+    return None
+
+
+def decode_pixels(data: bytes, field: str, shape: tuple[int, int, int]) -> np.ndarray:
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DecodeError(field, "not a decodable image", f"{len(data)} bytes")
+    if bgr.shape != tuple(shape):
+        raise DecodeError(field, f"decoded image shape {list(bgr.shape)} differs from declared", list(shape))
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_pixels(img: np.ndarray, fmt: str, jpeg_quality: int = 90) -> bytes:
+    if fmt not in ("jpeg", "png"):
+        raise ValueError(f"image format must be 'jpeg' or 'png', got {fmt!r}")
+    bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if fmt == "jpeg" else []
+    ok, buf = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", bgr, params)
+    if not ok:
+        raise ValueError("image encoding failed")
+    return buf.tobytes()
+
+
+class EncodedImage:
+    """Compressed bytes + declared shape; ``pixels()`` decodes once and caches."""
+
+    __slots__ = ("data", "format", "shape", "field", "_pixels")
+
+    def __init__(self, data: bytes, fmt: str, shape: tuple[int, int, int], field: str = "image"):
+        if fmt not in ("jpeg", "png"):
+            raise DecodeError(field, "unknown image format", fmt)
+        if not isinstance(data, (bytes, bytearray)) or not data:
+            raise DecodeError(field, "image data must be non-empty bytes")
+        shape = tuple(shape) if isinstance(shape, (list, tuple)) else shape
+        if (not isinstance(shape, tuple) or len(shape) != 3 or shape[2] != 3
+                or not all(isinstance(s, int) and 1 <= s <= MAX_IMAGE_SIDE for s in shape[:2])):
+            raise DecodeError(field, f"image shape must be [h, w, 3] with sides 1..{MAX_IMAGE_SIDE}", shape)
+        data = bytes(data)  # no copy for bytes
+        head = image_header_shape(data, fmt)
+        if head is None:
+            raise DecodeError(field, f"not a {fmt} image (no readable header)", f"{len(data)} bytes")
+        if head[:2] != shape[:2] or head[2] not in (1, 3):
+            raise DecodeError(field, f"{fmt} header says {head[0]}x{head[1]}x{head[2]}, declared", list(shape))
+        self.data, self.format, self.shape, self.field = data, fmt, shape, field
+        self._pixels: np.ndarray | None = None
+
+    def pixels(self) -> np.ndarray:
+        if self._pixels is None:
+            self._pixels = decode_pixels(self.data, self.field, self.shape)
+        return self._pixels
+
+
+class ImageSet(Mapping):
+    """Read-only mapping camera name -> RGB uint8 array (decoded on first access)."""
+
+    def __init__(self, items: Mapping[str, np.ndarray | EncodedImage] | None = None):
+        self._items: dict[str, np.ndarray | EncodedImage] = dict(items or {})
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        v = self._items[name]
+        return v.pixels() if isinstance(v, EncodedImage) else v
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def encoded(self, name: str) -> EncodedImage | None:
+        """The compressed form this image arrived in, if any."""
+        v = self._items[name]
+        return v if isinstance(v, EncodedImage) else None
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        v = self._items[name]
+        return v.shape if isinstance(v, EncodedImage) else v.shape
+
+    def __repr__(self) -> str:
+        return "ImageSet(" + ", ".join(f"{k}={self.shape(k)}" for k in self._items) + ")"
+
+    def __eq__(self, other: Any) -> bool:
+        if not isinstance(other, Mapping) or set(self) != set(other):
+            return False
+        return all(np.array_equal(self[k], other[k]) for k in self)
