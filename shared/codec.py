@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from shared.errors import DecodeError
 from shared.images import EncodedImage, ImageSet, encode_pixels
@@ -77,9 +77,28 @@ def encode_image(img: np.ndarray | EncodedImage, image_format: str = "jpeg", jpe
             b"shape": list(img.shape)}
 
 
+def _dump(model: BaseModel) -> dict:
+    """A model's fields as a dict under their wire names (what model_dump(by_alias=True) gives, without its cost)."""
+    cls = type(model)
+    aliases = _ALIASES.get(cls)
+    if aliases is None:
+        aliases = _ALIASES[cls] = {n: f.serialization_alias or f.alias or n for n, f in cls.model_fields.items()}
+    out = {}
+    for name, value in model.__dict__.items():
+        if isinstance(value, BaseModel):
+            value = _dump(value)
+        elif type(value) is list:
+            value = [_dump(v) if isinstance(v, BaseModel) else v for v in value]
+        out[aliases[name]] = value
+    return out
+
+
+_ALIASES: dict[type, dict[str, str]] = {}
+
+
 def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
     """The msgpack-ready dict of a message (images encoded)."""
-    d = msg.model_dump(by_alias=True)
+    d = _dump(msg)
     for name in msg.IMAGE_FIELDS:
         images = d[name]
         raw = images._items if isinstance(images, ImageSet) else images

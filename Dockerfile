@@ -1,0 +1,16 @@
+# One image recipe for every service; EXTRAS picks what a container installs (see pyproject.toml extras).
+#   docker build --build-arg EXTRAS=robot_sim -t ew2d-robot-sim .
+# torch is pinned to 2.13.0; on x86_64 PyPI serves a CUDA build. For a CPU-only image pass a CPU wheel index of
+# your choice as PIP_EXTRA_INDEX_URL.
+FROM python:3.11-slim
+ARG EXTRAS=""
+ARG PIP_EXTRA_INDEX_URL=""
+ENV PIP_NO_CACHE_DIR=1 PYTHONUNBUFFERED=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
+RUN apt-get update && apt-get install -y --no-install-recommends libegl1 libgl1 libglib2.0-0 \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY shared ./shared
+COPY services ./services
+COPY training ./training
+RUN pip install ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} ".${EXTRAS:+[$EXTRAS]}"

@@ -1,0 +1,42 @@
+# The containerised loop: a zenoh router plus the services, all in client mode on the router.
+#   docker compose up --build
+# The same loop without docker: scripts/loop.sh (README).
+x-bus: &bus
+  EW2D_ZENOH_MODE: client
+  EW2D_ZENOH_CONNECT: tcp/router:7447
+  EW2D_ZENOH_MULTICAST: "false"
+
+services:
+  router:
+    build: {context: ., args: {EXTRAS: ""}}
+    command: python -m shared.bus --listen tcp/0.0.0.0:7447
+    ports: ["127.0.0.1:7447:7447"]
+
+  robot_sim:
+    build: {context: ., args: {EXTRAS: robot_sim}}
+    command: python -m services.robot_sim
+    environment: {<<: *bus, EW2D_ROBOT_ROBOT_ID: robot0}
+    depends_on: [router]
+
+  inference:
+    build: {context: ., args: {EXTRAS: inference}}
+    command: python -m services.inference --host 0.0.0.0 --port 8000
+    environment: {<<: *bus}
+    ports: ["127.0.0.1:8000:8000"]
+    volumes: ["./runs:/app/runs"]
+    depends_on: [router]
+
+  alignment:
+    build: {context: ., args: {EXTRAS: alignment}}
+    command: python -m services.alignment --host 0.0.0.0 --port 8001
+    environment: {<<: *bus}
+    ports: ["127.0.0.1:8001:8001"]
+    volumes: ["./runs:/app/runs"]
+    depends_on: [router]
+
+  # teleop joins here once services/teleop has its entry point:
+  # teleop:
+  #   build: {context: ., args: {EXTRAS: teleop}}
+  #   command: python -m services.teleop
+  #   environment: {<<: *bus}
+  #   depends_on: [router]
