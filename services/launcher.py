@@ -40,11 +40,11 @@ def _start_router(listen: str) -> subprocess.Popen:
 
 
 def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
-    """Publish one Observation through the router and receive it back; returns the round trip in ms."""
+    """Send one Observation from one session to another through the router; returns the latency in ms."""
     got = threading.Event()
-    with open_session(settings) as session:
-        sub = Subscriber(session, keys.robot_obs("selfcheck"), Observation, lambda m, k: got.set())
-        pub = Publisher(session, keys.robot_obs("selfcheck"), Observation)
+    with open_session(settings) as rx, open_session(settings) as tx:
+        sub = Subscriber(rx, keys.robot_obs("selfcheck"), Observation, lambda m, k: got.set())
+        pub = Publisher(tx, keys.robot_obs("selfcheck"), Observation)
         zeros = np.zeros(24)
         t0 = time.perf_counter()
         while not got.is_set() and time.perf_counter() - t0 < timeout:
@@ -60,11 +60,11 @@ def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> f
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
-    ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES))
+    ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES) + " ('none': router only)")
     ap.add_argument("--listen", default=DEFAULT_ROUTER, help="router endpoint")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s]
+    wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
     unknown = set(wanted) - set(SERVICES)
     if unknown:
         ap.error(f"unknown services {sorted(unknown)}; valid: {', '.join(SERVICES)}")
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *a: stop.set())
     signal.signal(signal.SIGINT, lambda *a: stop.set())
     try:
-        log.info("bus self-check: round trip through the router in %.1f ms", bus_self_check(settings, keys))
+        log.info("bus self-check: message through the router in %.1f ms", bus_self_check(settings, keys))
         for name in wanted:
             if importlib.util.find_spec(f"services.{name}.__main__") is None:
                 log.warning("service %s is not implemented yet: skipped", name)

@@ -1,0 +1,29 @@
+"""The contract stays light (no torch / mujoco / fastapi), and the local launcher brings the bus up."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from tests.conftest import REPO, free_port
+
+HEAVY = ("torch", "mujoco", "fastapi", "pinocchio", "kornia", "uvicorn")
+
+
+def test_importing_all_of_shared_pulls_in_no_heavy_framework():
+    code = (
+        "import sys, shared, shared.codec, shared.messages, shared.keys, shared.bus, shared.hal, shared.episodes, "
+        "shared.action_layout, shared.images\n"
+        f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"shared/ imported {out.stdout.strip()}"
+
+
+def test_launcher_starts_the_router_passes_its_bus_self_check_and_stops():
+    port = free_port()
+    out = subprocess.run([sys.executable, "-m", "services.launcher", "--only", "none", "--duration", "1",
+                          "--listen", f"tcp/127.0.0.1:{port}"], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "bus self-check: message through the router" in out.stderr
+    assert "loop stopped" in out.stderr
