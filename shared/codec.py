@@ -194,15 +194,35 @@ def unpack(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
         raise DecodeError("payload", f"larger than the limit of {limits.max_payload_bytes} bytes", len(data))
     if len(data) == 0:
         raise DecodeError("payload", "is empty")
-    try:
-        raw = msgpack.unpackb(
-            bytes(data), raw=False, strict_map_key=False, max_str_len=limits.max_str_len,
-            max_bin_len=limits.max_payload_bytes, max_array_len=limits.max_container_len,
-            max_map_len=limits.max_container_len, max_ext_len=0,
-        )
+    kw = dict(raw=False, strict_map_key=False, max_str_len=limits.max_str_len, max_bin_len=limits.max_payload_bytes,
+              max_array_len=limits.max_container_len, max_map_len=limits.max_container_len, max_ext_len=0)
+    data = bytes(data)
+    try:  # fast path: arrays revived by msgpack's object_hook as maps are built
+        return msgpack.unpackb(data, object_hook=_hook_for(limits), **kw)
+    except DecodeError:
+        pass  # a bad array or image: redo it the slow way, which knows the field's path
     except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError, TypeError) as e:
         raise DecodeError("payload", f"not valid msgpack ({type(e).__name__}: {e})") from None
+    raw = msgpack.unpackb(data, **kw)
     return _revive(raw, (), limits) if type(raw) in _CONTAINERS else raw
+
+
+_HOOKS: dict[Limits, Any] = {}
+
+
+def _hook_for(limits: Limits):
+    hook = _HOOKS.get(limits)
+    if hook is None:
+        def hook(m: dict):
+            if b"__ndarray__" in m:
+                return unpack_ndarray(m, "?", limits)
+            if b"__image__" in m:
+                return decode_image(m, "image")  # Observation names it images.<camera> when validated
+            if b"__npgeneric__" in m:
+                return unpack_npgeneric(m, "?")
+            return m
+        _HOOKS[limits] = hook
+    return hook
 
 
 def _schema_of(obj: Any) -> tuple[str, int]:

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_valid
 
 from shared.action_layout import ACTION_DIM, CONTROL_DT, HORIZON
 from shared.arrays import Image, array_field
-from shared.images import ImageSet
+from shared.images import EncodedImage, ImageSet
 
 MAX_HORIZON = 1024  # hard cap on chunk length accepted by decoders
 Id = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")]
@@ -99,6 +99,9 @@ class Observation(Message):
     @field_validator("images", mode="after")
     @classmethod
     def _as_image_set(cls, v: dict) -> ImageSet:
+        for name, img in v.items():
+            if isinstance(img, EncodedImage):
+                img.field = f"images.{name}"  # so a late pixel-decode error names the camera
         return ImageSet(v)
 
     @field_serializer("images")
