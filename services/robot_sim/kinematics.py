@@ -1,0 +1,128 @@
+"""Pinocchio model of one Piper arm + Revo2 hand, built from the same figures as the MuJoCo model, and IK.
+
+Frames: ``flange`` (link6), ``hand_base``, ``palm`` (the grasp point, oriented like the hand base) and
+``<finger>_tip``. The configuration is 6 arm joints followed by the 11 hand joints in figure order; use
+``hand_q(channels_rad)`` to fill the hand part with the mimic followers set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from services.robot_sim.model.figures import FINGERS, HAND_BASE_MASS, HAND_CHANNEL_JOINTS, PIPER, REVO2, TIP
+from services.robot_sim.model.hand import MOUNT_POS, MOUNT_RPY, PALM_SITE_POS
+from services.robot_sim.model.layout import ARM_BASES
+
+N_ARM = 6
+
+
+def _se3(xyz, rpy=(0.0, 0.0, 0.0)) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*(float(v) for v in rpy)), np.asarray(xyz, float))
+
+
+def build_arm_model(side: str, base_pos=None) -> pin.Model:
+    """Arm (joint1..6) + hand (11 joints), base placed at ``base_pos`` (default: the scene layout)."""
+    model = pin.Model()
+    model.name = f"piper_revo2_{side}"
+    base = _se3(ARM_BASES[side] if base_pos is None else base_pos)
+    parent, placement = 0, base
+    for fig in PIPER:
+        jid = model.addJoint(parent, pin.JointModelRevoluteUnaligned(np.asarray(fig.axis, float)),
+                             placement * _se3(fig.xyz, fig.rpy) if parent == 0 else _se3(fig.xyz, fig.rpy),
+                             fig.name, np.array([10.0]), np.array([10.0]), np.array([fig.lower]),
+                             np.array([fig.upper]))
+        model.appendBodyToJoint(jid, pin.Inertia.FromSphere(fig.mass, 0.02), pin.SE3.Identity())
+        parent = jid
+    flange_joint = parent
+    mount = _se3(MOUNT_POS, MOUNT_RPY)
+    model.addFrame(pin.Frame("flange", flange_joint, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    model.addFrame(pin.Frame("hand_base", flange_joint, mount, pin.FrameType.OP_FRAME))
+    model.addFrame(pin.Frame("palm", flange_joint, mount * _se3(PALM_SITE_POS), pin.FrameType.OP_FRAME))
+    model.appendBodyToJoint(flange_joint, pin.Inertia.FromSphere(HAND_BASE_MASS, 0.03), mount)
+    joint_of = {"base": (flange_joint, mount)}
+    for fig in REVO2[side]:
+        pj, pm = joint_of[fig.parent]
+        jid = model.addJoint(pj, pin.JointModelRevoluteUnaligned(np.asarray(fig.axis, float)),
+                             pm * _se3(fig.xyz, fig.rpy), fig.name, np.array([1.0]), np.array([5.0]),
+                             np.array([fig.lower]), np.array([fig.upper]))
+        model.appendBodyToJoint(jid, pin.Inertia.FromSphere(fig.mass, 0.005), pin.SE3.Identity())
+        joint_of[fig.name] = (jid, pin.SE3.Identity())
+        finger = fig.name.split("_")[0]
+        if fig.name.endswith("distal") and finger in FINGERS:
+            model.addFrame(pin.Frame(f"{finger}_tip", jid, _se3(TIP[side][finger]), pin.FrameType.OP_FRAME))
+    return model
+
+
+def hand_q(side: str, channels_rad) -> np.ndarray:
+    """11 hand joint angles from the 6 driven joint angles [rad], mimic followers included."""
+    drive = dict(zip(HAND_CHANNEL_JOINTS, np.asarray(channels_rad, float)))
+    out = []
+    for fig in REVO2[side]:
+        out.append(drive[fig.mimic[0]] * fig.mimic[1] if fig.mimic else drive[fig.name])
+    return np.asarray(out)
+
+
+@dataclass(frozen=True)
+class IKParams:
+    """Damped least squares on the 6 arm joints (hand joints held)."""
+
+    max_iters: int = 60
+    damping: float = 1e-3
+    step: float = 1.0
+    pos_tol: float = 5e-4  # m
+    rot_tol: float = 5e-3  # rad
+    rot_weight: float = 0.3  # relative weight of orientation error (m per rad)
+    max_dq: float = 0.3  # rad per iteration
+
+
+class ArmKinematics:
+    """FK and IK of one arm for one frame (default ``palm``)."""
+
+    def __init__(self, side: str, frame: str = "palm", params: IKParams = IKParams()):
+        self.side, self.params = side, params
+        self.model = build_arm_model(side)
+        self.data = self.model.createData()
+        self.frame_id = self.model.getFrameId(frame)
+        self.lower = self.model.lowerPositionLimit[:N_ARM].copy()
+        self.upper = self.model.upperPositionLimit[:N_ARM].copy()
+        self._q = pin.neutral(self.model)
+
+    def full_q(self, q_arm, hand_rad=None) -> np.ndarray:
+        q = self._q.copy()
+        q[:N_ARM] = q_arm
+        if hand_rad is not None:
+            q[N_ARM:] = hand_q(self.side, hand_rad)
+        return q
+
+    def fk(self, q_arm, frame: str | None = None, hand_rad=None) -> pin.SE3:
+        fid = self.frame_id if frame is None else self.model.getFrameId(frame)
+        q = self.full_q(q_arm, hand_rad)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[fid].copy()
+
+    def ik(self, target: pin.SE3, q_init, position_only: bool = False) -> tuple[np.ndarray, bool, float]:
+        """Solve for the arm joints; returns (q_arm, converged, position error [m])."""
+        p = self.params
+        q = self.full_q(np.clip(np.asarray(q_init, float), self.lower, self.upper))
+        w = np.array([1, 1, 1, p.rot_weight, p.rot_weight, p.rot_weight])
+        if position_only:
+            w[3:] = 0.0
+        pos_err = np.inf
+        for _ in range(p.max_iters):
+            pin.framesForwardKinematics(self.model, self.data, q)
+            cur = self.data.oMf[self.frame_id]
+            err_local = pin.log6(cur.actInv(target)).vector  # twist in the frame, to reach the target
+            pos_err = float(np.linalg.norm(target.translation - cur.translation))
+            rot_err = float(np.linalg.norm(err_local[3:]))
+            if pos_err < p.pos_tol and (position_only or rot_err < p.rot_tol):
+                return q[:N_ARM].copy(), True, pos_err
+            jac = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL)
+            j = jac[:, :N_ARM] * w[:, None]
+            e = err_local * w
+            dq = j.T @ np.linalg.solve(j @ j.T + p.damping * np.eye(6), e)
+            dq = np.clip(p.step * dq, -p.max_dq, p.max_dq)
+            q[:N_ARM] = np.clip(q[:N_ARM] + dq, self.lower, self.upper)
+        return q[:N_ARM].copy(), False, pos_err

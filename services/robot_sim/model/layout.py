@@ -1,0 +1,12 @@
+"""Where things are in the world frame (x forward, y left, z up; the table top is z = 0). No mujoco import."""
+
+from __future__ import annotations
+
+ARM_BASES = {"left": (0.0, 0.27, 0.0), "right": (0.0, -0.27, 0.0)}  # Piper bases on the table, facing +x
+TABLE_TOP_Z = 0.0
+TABLE_CENTER_XY = (0.30, 0.0)
+TABLE_HALF = (0.42, 0.6, 0.02)
+TOP_CAMERA = {"eye": (0.10, 0.0, 0.82), "target": (0.34, 0.0, 0.0)}
+# Wrist camera in the hand frame: behind the back of the hand, looking along the fingers.
+WRIST_CAMERA = {"eye": (-0.05, 0.0, 0.0), "target": (0.05, 0.0, 0.16), "up": (-1.0, 0.0, 0.0)}
+HEAD_HOME = {"eye": (-0.28, 0.0, 0.62), "target": (0.34, 0.0, 0.02)}  # where a person's head would be
