@@ -1,0 +1,63 @@
+"""Off-thread camera grabbing: renders (or reads) every camera at its own rate and keeps only the latest frames,
+so the control tick never waits for rendering."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import numpy as np
+
+from services.robot_sim.runtime.scheduler import DeadlineScheduler, TickStats
+from shared.hal import RobotInterface
+
+log = logging.getLogger("ew2d.robot_sim.frames")
+
+
+class FrameGrabber:
+    """``with FrameGrabber(robot, hz) as g: g.latest()`` -> ({camera: RGB uint8}, monotonic stamp)."""
+
+    def __init__(self, robot: RobotInterface, hz: float):
+        self.robot, self.hz = robot, hz
+        self._lock = threading.Lock()
+        self._frames: dict[str, np.ndarray] = {}
+        self._stamp = 0.0
+        self._stop = threading.Event()
+        self.errors = 0
+        self.stats = TickStats(keep=10_000)
+        self._thread: threading.Thread | None = None
+
+    def grab_once(self) -> None:
+        try:
+            frames = self.robot.read_cameras()
+        except Exception as e:  # a renderer hiccup must not kill the grabber
+            self.errors += 1
+            if self.errors <= 5 or self.errors % 100 == 0:
+                log.warning("read_cameras failed (%d so far): %r", self.errors, e)
+            return
+        with self._lock:
+            self._frames, self._stamp = frames, time.monotonic()
+
+    def latest(self) -> tuple[dict[str, np.ndarray], float]:
+        with self._lock:
+            return self._frames, self._stamp
+
+    def start(self) -> "FrameGrabber":
+        if self.hz > 0 and self._thread is None:
+            sched = DeadlineScheduler(1.0 / self.hz, self.grab_once, self._stop, stats=self.stats)
+            self._thread = threading.Thread(target=sched.run, name="frame-grabber", daemon=True)
+            self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.close()

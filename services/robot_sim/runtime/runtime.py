@@ -1,0 +1,291 @@
+"""The robot runtime: one control tick at a time, generic over ``shared.hal.RobotInterface``.
+
+Each tick (driven by ``DeadlineScheduler`` at the control rate): apply what arrived since the last tick
+(takeover events, episode requests, the newest chunk, the newest teleop command) -> pick the command (policy plan,
+teleop, hold, safe stop) -> safety layer -> ``send_joint_target`` (on a lock-step simulator this advances the
+physics by one control period; a real driver returns at once) -> read the state -> hand the Observation (images
+from the latest frames the grabber rendered off this thread) and, every few ticks, a RobotStatus to the sink.
+
+Messages come in through ``submit_*`` (thread-safe; called from bus callbacks) and go out through ``sink``; the
+runtime never touches the transport. Observation ``header.seq`` is the global tick; ``step`` counts ticks since
+the last episode reset.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import OrderedDict
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from services.robot_sim.runtime.episode import run_episode_op
+from services.robot_sim.runtime.executor import ChunkExecutor
+from services.robot_sim.runtime.inbox import Inbox
+from services.robot_sim.runtime.mux import SourceMux, TakeoverDecision
+from services.robot_sim.runtime.safety import SafetyLayer, Watchdog
+from shared import action_layout as al
+from shared.hal import RobotInterface
+from shared.messages import ActionChunk, JointCommand, Observation, RobotStatus, SafetyFlags, TakeoverEvent
+
+log = logging.getLogger("ew2d.robot_sim.runtime")
+COUNTERS = ("ticks", "tick_errors", "send_errors", "chunks_received", "chunks_accepted", "chunks_rejected",
+            "chunks_ignored_teleop", "chunk_steps_skipped", "chunk_steps_blended", "chunk_obs_unknown",
+            "teleop_received", "teleop_ignored", "takeover_engaged", "takeover_rejected", "takeover_released",
+            "takeover_ignored", "wrong_robot", "watchdog_holds", "safe_stops", "episode_resets", "inputs_superseded")
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    robot_id: str = "robot0"
+    control_dt: float = al.CONTROL_DT
+    hold_after_s: float = 0.1  # no fresh command this long -> hold the last safe command
+    stop_after_s: float = 1.0  # ... this long -> safe stop (relax to the measured pose and stay)
+    rate_scale: float = 1.0  # per-step rate limit = rate_scale * max_rate * dt
+    status_every: int = 3  # publish RobotStatus every N ticks (flags OR-ed over them), and on every mode change
+    takeover_arm_tolerance: float = 0.35
+    takeover_hand_tolerance: float = 0.35
+    preview_window_s: float = 0.5  # a teleop command this recent counts as the operator's preview at a request
+    obs_history: int = 512  # published observations remembered for latency-aware chunk starts
+    source: str = "robot_sim"
+
+
+class Sink(Protocol):
+    def observation(self, msg: Observation) -> None: ...
+    def status(self, msg: RobotStatus) -> None: ...
+    def takeover(self, msg: TakeoverEvent) -> None: ...
+
+
+class RobotRuntime:
+    def __init__(self, robot: RobotInterface, config: RuntimeConfig, sink: Sink,
+                 frames: Callable[[], dict[str, np.ndarray]] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.robot, self.cfg, self.sink, self.clock = robot, config, sink, clock
+        self.frames = frames or (lambda: {})
+        self.executor = ChunkExecutor()
+        self.mux = SourceMux(config.takeover_arm_tolerance, config.takeover_hand_tolerance)
+        self.safety = SafetyLayer(robot.joint_limits(), config.control_dt, config.rate_scale)
+        self.watchdog = Watchdog(config.hold_after_s, config.stop_after_s)
+        self.inbox = Inbox()
+        self.counters = {k: 0 for k in COUNTERS}
+        self.tick_index = 0  # the next tick to run
+        self.episode_step = 0
+        self.mode = "idle"
+        self._obs_stamps: OrderedDict[int, int] = OrderedDict()
+        self._teleop: tuple[np.ndarray, float] | None = None  # newest teleop target and its arrival time
+        self._raw_target: np.ndarray | None = None  # the newest un-filtered target of the active source
+        self._stop_target: np.ndarray | None = None
+        self._flags = SafetyFlags()
+        self._last_status_mode = ""
+        self._err_logged = 0
+        self.last_sent: np.ndarray | None = None
+        self.sync_to_robot()
+
+    # ---- inputs (any thread)
+    def submit_chunk(self, chunk: ActionChunk) -> None:
+        self.inbox.put_chunk(chunk, self.clock())
+
+    def submit_teleop(self, cmd: JointCommand) -> None:
+        self.inbox.put_teleop(cmd, self.clock())
+
+    def submit_takeover(self, event: TakeoverEvent) -> None:
+        self.inbox.put_event(event)
+
+    def submit_episode(self, request: dict) -> Future:
+        """Queue an episode request (``{"op": "reset", "task":..., "seed":...}`` or ``{"op": "status"}``); it
+        runs on the control thread at the next tick and the future resolves to the reply dict."""
+        return self.inbox.put_episode(dict(request))
+
+    # ---- the tick (control thread)
+    def sync_to_robot(self) -> None:
+        """Take the measured configuration as the safe starting command."""
+        state = self.robot.read_state()
+        self.safety.reset(state.q)
+        self.last_sent = self.safety.last_safe.copy()
+        self._raw_target = None
+
+    def safe_tick(self) -> None:
+        """``tick()`` that logs and counts instead of raising (the loop must survive anything)."""
+        try:
+            self.tick()
+        except Exception as e:
+            self.counters["tick_errors"] += 1
+            self.tick_index += 1
+            self._err_logged += 1
+            if self._err_logged <= 5 or self._err_logged % 100 == 0:
+                log.exception("tick %d failed (%d errors so far): %r", self.tick_index, self._err_logged, e)
+
+    def tick(self) -> None:
+        now, k = self.clock(), self.tick_index
+        batch = self.inbox.drain()
+        self.counters["inputs_superseded"] += batch.superseded
+        for req, fut in batch.episode:
+            self._episode(req, fut)
+        if batch.teleop is not None:  # before the events: a command sent with a request is its preview
+            self._teleop_cmd(*batch.teleop)
+        for ev in batch.events:
+            self._takeover(ev, now)
+        if batch.chunk is not None:
+            self._chunk(batch.chunk, k)
+        target = self._select(k, now)
+        cmd, rep = self.safety.filter(target)
+        self._flags.clipped |= rep.clipped
+        self._flags.rate_limited |= rep.rate_limited
+        self._flags.nonfinite_rejected |= rep.nonfinite_rejected
+        try:
+            self.last_sent = np.asarray(self.robot.send_joint_target(cmd), np.float64)
+        except Exception as e:
+            self.counters["send_errors"] += 1
+            log.warning("send_joint_target failed at tick %d: %r", k, e)
+        state = self.robot.read_state()
+        self._publish_obs(k, state)
+        self.counters["ticks"] += 1
+        self.tick_index, self.episode_step = k + 1, self.episode_step + 1
+        if self.mode != self._last_status_mode or (k + 1) % self.cfg.status_every == 0:
+            self._publish_status(k)
+
+    def _select(self, k: int, now: float) -> np.ndarray:
+        """The raw (pre-safety) target for tick k; updates mode, watchdog and flags."""
+        fresh = None
+        if self.mux.source == "policy":
+            fresh = self.executor.action_at(k)
+            if fresh is not None:
+                self.watchdog.fresh(now)
+        elif self._teleop is not None:
+            fresh, arrived = self._teleop
+            if self.watchdog.last_fresh is None or arrived > self.watchdog.last_fresh:
+                self.watchdog.fresh(arrived)
+        if fresh is not None:
+            self._raw_target = fresh
+        state = self.watchdog.state(now)
+        prev_mode = self.mode
+        if state == "idle":
+            self.mode, target = "idle", self.safety.last_safe
+        elif state == "ok":
+            self.mode = self.mux.source
+            target = self._raw_target if self._raw_target is not None else self.safety.last_safe
+        elif state == "hold":
+            self.mode, target = "hold", self.safety.last_safe
+            self._flags.watchdog_hold = True
+            self.counters["watchdog_holds"] += prev_mode != "hold"
+        else:
+            if self._stop_target is None:  # relax to where the robot really is, and stay there
+                self._stop_target = self.safety.limits.clip(np.asarray(self.robot.read_state().q, np.float64))
+            self.mode, target = "stopped", self._stop_target
+            self._flags.safe_stop = True
+            self.counters["safe_stops"] += prev_mode != "stopped"
+        if state != "stop":
+            self._stop_target = None
+        if state in ("hold", "stop"):
+            self._raw_target = None  # a resumed stream starts from the held command, not an old target
+        return target
+
+    # ---- inputs applied on the control thread
+    def _chunk(self, chunk: ActionChunk, k: int) -> None:
+        self.counters["chunks_received"] += 1
+        if chunk.robot_id != self.cfg.robot_id:
+            self.counters["wrong_robot"] += 1
+            return
+        if self.mux.source == "teleop":
+            self.counters["chunks_ignored_teleop"] += 1
+            return
+        if abs(chunk.dt - self.cfg.control_dt) > 0.01 * self.cfg.control_dt:
+            self._reject_chunk(chunk, f"dt {chunk.dt:.5f} s differs from the control period {self.cfg.control_dt:.5f} s")
+            return
+        res = self.executor.submit(chunk.actions, self._first_tick(chunk, k), k, chunk.header.seq)
+        if not res.accepted:
+            self._reject_chunk(chunk, res.reason)
+            return
+        self.counters["chunks_accepted"] += 1
+        self.counters["chunk_steps_skipped"] += res.skipped
+        self.counters["chunk_steps_blended"] += res.n_overlap
+
+    def _reject_chunk(self, chunk: ActionChunk, reason: str) -> None:
+        self.counters["chunks_rejected"] += 1
+        if self.counters["chunks_rejected"] <= 5 or self.counters["chunks_rejected"] % 100 == 0:
+            log.warning("chunk seq %d from %r rejected: %s", chunk.header.seq, chunk.header.source, reason)
+
+    def _first_tick(self, chunk: ActionChunk, k: int) -> int:
+        """The tick the chunk's step 0 was meant for: one after the observation it was computed from."""
+        if self._obs_stamps.get(chunk.obs_seq) == chunk.obs_stamp_ns:
+            return chunk.obs_seq + 1
+        # not one of our recent observations (too old, another run): estimate the lateness from its stamp
+        self.counters["chunk_obs_unknown"] += 1
+        late = max(0, (time.time_ns() - chunk.obs_stamp_ns) // int(round(self.cfg.control_dt * 1e9)))
+        return k - int(late)
+
+    def _teleop_cmd(self, cmd: JointCommand, arrived: float) -> None:
+        self.counters["teleop_received"] += 1
+        if cmd.robot_id != self.cfg.robot_id:
+            self.counters["wrong_robot"] += 1
+            return
+        if self.mux.source != "teleop":
+            self.counters["teleop_ignored"] += 1
+        self._teleop = (np.asarray(cmd.q_target, np.float64), arrived)  # also the preview for a request
+
+    def _takeover(self, ev: TakeoverEvent, now: float) -> None:
+        if ev.robot_id != self.cfg.robot_id:
+            self.counters["wrong_robot"] += 1
+            return
+        if ev.kind == "request":
+            preview = None
+            if self._teleop is not None and now - self._teleop[1] <= self.cfg.preview_window_s:
+                preview = self._teleop[0]
+            was = self.mux.holder
+            d = self.mux.request(ev.operator_id, self.safety.last_safe, preview)
+            if d.kind == "engaged" and was is None:
+                self.executor.clear()  # the policy's plan is void once the operator holds the robot
+                self._raw_target, self._teleop = None, None
+                self.watchdog.fresh(now)
+            self._decided(d)
+        elif ev.kind == "released":
+            d = self.mux.release(ev.operator_id)
+            if d is None:
+                self.counters["takeover_ignored"] += 1
+                return
+            self._raw_target, self._teleop = None, None
+            self.watchdog.fresh(now)  # the policy has hold_after_s to resume, then hold / safe stop
+            self.counters["takeover_released"] += 1
+        else:  # engaged / rejected are decisions (ours, echoed back by the bus): nothing to do
+            self.counters["takeover_ignored"] += 1
+
+    def _decided(self, d: TakeoverDecision) -> None:
+        self.counters["takeover_" + d.kind] += 1
+        log.info("takeover %s for operator %r%s", d.kind, d.operator_id, f": {d.reason}" if d.reason else "")
+        self.sink.takeover(TakeoverEvent.create(seq=self.counters["takeover_" + d.kind], source=self.cfg.source,
+                                                robot_id=self.cfg.robot_id, kind=d.kind, reason=d.reason,
+                                                operator_id=d.operator_id))
+
+    def _episode(self, req: dict, fut: Future) -> None:
+        try:
+            reply = run_episode_op(self, req)
+        except Exception as e:
+            fut.set_exception(e)
+        else:
+            fut.set_result(reply)
+
+    # ---- outputs
+    def _publish_obs(self, k: int, state) -> None:
+        sent = self.last_sent if self.last_sent is not None else state.last_command
+        msg = Observation.create(
+            seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, step=self.episode_step,
+            q=np.asarray(state.q, np.float32), dq=np.asarray(state.dq, np.float32),
+            last_command=np.asarray(sent, np.float32), images=self.frames(),
+            instruction=str(getattr(self.robot, "instruction", "") or "")[:1024], mode=self.mode)
+        self._obs_stamps[k] = msg.header.stamp_ns
+        while len(self._obs_stamps) > self.cfg.obs_history:
+            self._obs_stamps.popitem(last=False)
+        self.sink.observation(msg)
+
+    def _publish_status(self, k: int) -> None:
+        counters = dict(self.counters)
+        counters.update({f"safety_{n}": v for n, v in self.safety.counters.items()})
+        msg = RobotStatus.create(seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, mode=self.mode,
+                                 tick=k, active_chunk_seq=self.executor.active_seq, safety=self._flags,
+                                 counters={n: int(v) for n, v in counters.items()})
+        self._flags, self._last_status_mode = SafetyFlags(), self.mode
+        self.sink.status(msg)
