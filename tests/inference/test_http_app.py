@@ -1,0 +1,143 @@
+"""The FastAPI app in-process: /v1/act in msgpack and JSON, bad inputs -> 4xx naming the field, auth, metrics,
+checkpoint swap, and the openpi websocket protocol (metadata first, errors as text, connection survives)."""
+
+from __future__ import annotations
+
+import json
+
+import msgpack
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from openpi_client import msgpack_numpy
+
+from services.inference.app import create_app
+from services.inference.host import PolicyHost
+from services.inference.policy import LocalModelPolicy
+from shared import codec
+from shared.messages import ActionChunk
+from tests.inference.helpers import ScriptedExpert, make_obs, openpi_dict
+from training.policy import save_checkpoint
+
+MP = {"content-type": "application/msgpack"}
+
+
+@pytest.fixture(scope="module")
+def model_policy():
+    return LocalModelPolicy.fresh("cpu-small", seed=0, device="cpu")
+
+
+@pytest.fixture()
+def client(model_policy):
+    host = PolicyHost(model_policy, loader=lambda p: LocalModelPolicy.from_checkpoint(p, device="cpu", seed=0))
+    with TestClient(create_app(host)) as c:
+        yield c
+
+
+def test_msgpack_and_json_give_the_same_chunk(client, model_policy):
+    obs = make_obs(seed=3, seq=11)
+    r = client.post("/v1/act", content=codec.encode(obs, image_format="png"), headers=MP)
+    assert r.status_code == 200 and r.headers["content-type"] == "application/msgpack"
+    chunk = codec.decode(r.content, ActionChunk)
+    assert chunk.obs_seq == 11 and chunk.obs_stamp_ns == obs.header.stamp_ns and chunk.actions.shape == (50, 24)
+    r2 = client.post("/v1/act", content=obs.model_dump_json(by_alias=True), headers={"content-type": "application/json"})
+    assert r2.status_code == 200, r2.text
+    chunk2 = ActionChunk.model_validate_json(r2.content)
+    np.testing.assert_array_equal(chunk.actions, chunk2.actions)
+    np.testing.assert_array_equal(chunk.actions, model_policy.infer(obs).actions)  # = calling the model directly
+
+
+@pytest.mark.parametrize("obs_kw, field", [
+    (dict(cams=("top", "wrist_left")), "images.wrist_right"),
+    (dict(hw=(480, 640)), "images.top"),
+])
+def test_bad_images_get_422_naming_the_camera(client, obs_kw, field):
+    r = client.post("/v1/act", content=codec.encode(make_obs(**obs_kw), image_format="raw"), headers=MP)
+    assert r.status_code == 422 and r.json()["detail"].startswith(field)
+
+
+def _wire_with(**changes) -> bytes:
+    d = codec.to_wire(make_obs(), image_format="raw")
+    d.update(changes)
+    return msgpack.packb(d, default=codec._default, use_bin_type=True)
+
+
+@pytest.mark.parametrize("payload, field", [
+    (lambda: _wire_with(q=np.zeros(23, np.float32)), "q"),
+    (lambda: _wire_with(q=np.full(24, np.nan, np.float32)), "q"),
+    (lambda: b"\xc1garbage", "payload"),
+    (lambda: _wire_with(header={"schema": {"name": "ew2d.ActionChunk", "version": 1}, "seq": 0, "stamp_ns": 0}),
+     "header.schema.name"),
+])
+def test_bad_payloads_get_422_naming_the_field(client, payload, field):
+    r = client.post("/v1/act", content=payload(), headers=MP)
+    assert r.status_code == 422 and r.json()["detail"].startswith(field), r.text
+    assert client.post("/v1/act", content=codec.encode(make_obs()), headers=MP).status_code == 200  # still serving
+
+
+def test_bad_json_and_content_type(client):
+    d = json.loads(make_obs().model_dump_json(by_alias=True))
+    d["q"] = d["q"][:5]
+    r = client.post("/v1/act", json=d)
+    assert r.status_code == 422 and r.json()["detail"].startswith("q")
+    assert client.post("/v1/act", content=b"x", headers={"content-type": "text/plain"}).status_code == 415
+
+
+def test_metadata_health_metrics(client):
+    md = client.get("/v1/metadata").json()
+    assert md["trained"] is False and md["horizon"] == 50 and md["cameras"] == ["top", "wrist_left", "wrist_right"]
+    assert client.get("/healthz").json()["status"] == "ok"
+    client.post("/v1/act", content=codec.encode(make_obs()), headers=MP)
+    text = client.get("/metrics").text
+    assert 'ew2d_inference_infer_seconds_bucket{le="0.05",transport="http"}' in text
+    assert 'ew2d_inference_request_seconds_count{transport="http"}' in text
+    assert "ew2d_inference_obs_to_chunk_seconds" in text
+
+
+def test_checkpoint_swap_without_restart(client, model_policy, tmp_path):
+    import torch
+
+    torch.manual_seed(99)
+    from training.policy import PolicyModel, get_config
+
+    other = PolicyModel(get_config("cpu-small"))
+    path = save_checkpoint(tmp_path / "new.safetensors", other, extra={"policy_id": "new-one"})
+    obs = codec.encode(make_obs(seed=4))
+    before = codec.decode(client.post("/v1/act", content=obs, headers=MP).content, ActionChunk)
+    r = client.post("/v1/checkpoint", json={"path": str(path)})
+    assert r.status_code == 200 and r.json()["policy_id"] == "new-one" and r.json()["trained"] is True
+    after = codec.decode(client.post("/v1/act", content=obs, headers=MP).content, ActionChunk)
+    assert after.policy_id == "new-one" and not np.array_equal(before.actions, after.actions)
+    bad = client.post("/v1/checkpoint", json={"path": str(tmp_path / "nope.safetensors")})
+    assert bad.status_code == 400 and bad.json()["detail"].startswith("path")
+    assert client.get("/v1/metadata").json()["policy_id"] == "new-one"  # a failed swap keeps the current one
+
+
+def test_api_key_required_when_configured():
+    host = PolicyHost(ScriptedExpert())
+    with TestClient(create_app(host, api_key="s3cret")) as c:
+        assert c.get("/v1/metadata").status_code == 401
+        assert c.get("/v1/metadata", headers={"authorization": "Api-Key wrong"}).status_code == 401
+        assert c.get("/v1/metadata", headers={"authorization": "Api-Key s3cret"}).status_code == 200
+        assert c.get("/v1/metadata", headers={"authorization": "Bearer s3cret"}).status_code == 200
+        assert c.get("/healthz").status_code == 200
+
+
+def test_websocket_protocol_in_process():
+    expert = ScriptedExpert()
+    with TestClient(create_app(PolicyHost(expert))) as c, c.websocket_connect("/") as ws:
+        assert msgpack_numpy.unpackb(ws.receive_bytes())["policy_id"] == "scripted-hold"
+        obs = make_obs(seq=3)
+        ws.send_bytes(msgpack_numpy.packb(openpi_dict(obs)))
+        out = msgpack_numpy.unpackb(ws.receive_bytes())
+        assert out["actions"].shape == (50, 24) and out["actions"].dtype == np.float32
+        assert out["obs_seq"] == 3 and "infer_ms" in out["server_timing"]
+        bad = openpi_dict(obs)
+        bad["state"] = np.zeros(7)
+        ws.send_bytes(msgpack_numpy.packb(bad))
+        assert ws.receive_text().startswith("bad observation: state")
+        ws.send_bytes(msgpack_numpy.packb({**openpi_dict(obs), "typo": 1}))
+        assert "typo" in ws.receive_text()
+        ws.send_bytes(msgpack_numpy.packb(openpi_dict(obs)))  # still answering after the errors
+        out = msgpack_numpy.unpackb(ws.receive_bytes())
+        assert "prev_total_ms" in out["server_timing"] and expert.calls == 2
