@@ -1,0 +1,180 @@
+"""The real server as an OS process: zenoh through a `python -m shared.bus` router, uvicorn on 127.0.0.1, and
+openpi_client.WebsocketClientPolicy unmodified. The three transports answer the same observation identically."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import httpx
+import numpy as np
+import pytest
+from openpi_client.websocket_client_policy import WebsocketClientPolicy
+
+from shared import codec
+from shared.bus import BusSettings, Publisher, Subscriber, alive_services, open_session
+from shared.keys import Keys
+from shared.messages import ActionChunk, Observation
+from tests.conftest import free_port, spawn, stop, wait_line
+from tests.inference.helpers import make_obs, openpi_dict
+
+KEY = "k3y"
+AUTH = {"authorization": f"Api-Key {KEY}"}
+MP = {"content-type": "application/msgpack", **AUTH}
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    zport = free_port()
+    router = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{zport}")
+    wait_line(router, "READY")
+    env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{zport}",
+           "EW2D_ZENOH_MULTICAST": "false", "EW2D_KEY_PREFIX": "ew2d"}
+    os.environ.update(env)  # for this process's own sessions (BusSettings reads the env)
+    hport = free_port()
+    server = spawn("services.inference", "--port", str(hport), "--api-key", KEY, "--instance", "inf-test", env=env)
+    try:
+        wait_line(server, "READY")
+        with open_session(BusSettings()) as session:
+            yield {"session": session, "url": f"http://127.0.0.1:{hport}", "port": hport, "env": env,
+                   "server": server, "tmp": tmp_path_factory.mktemp("ckpt")}
+    finally:
+        stop(server)
+        stop(router)
+
+
+def zenoh_chunk(session, obs, timeout=20.0, keys=Keys()) -> ActionChunk:
+    """Publish ``obs`` (raw images) until a chunk answering its seq arrives."""
+    got, done = [], threading.Event()
+
+    def on_chunk(msg, key):
+        if msg.obs_seq == obs.header.seq:
+            got.append(msg)
+            done.set()
+
+    sub = Subscriber(session, keys.robot_chunk(obs.robot_id), ActionChunk, on_chunk)
+    pub = Publisher(session, keys.robot_obs(obs.robot_id), type(obs), image_format="raw")
+    t0 = time.monotonic()
+    while not done.is_set() and time.monotonic() - t0 < timeout:
+        pub.put(obs)
+        done.wait(0.5)
+    sub.close()
+    pub.close()
+    assert got, f"no chunk for {obs.robot_id} seq {obs.header.seq}"
+    return got[0]
+
+
+def test_three_transports_return_the_same_chunk(stack):
+    obs = make_obs(seed=7, robot_id="tri", seq=41, step=5)
+    r = httpx.post(stack["url"] + "/v1/act", content=codec.encode(obs, image_format="raw"), headers=MP, timeout=30)
+    assert r.status_code == 200, r.text
+    via_http = codec.decode(r.content, ActionChunk)
+    via_zenoh = zenoh_chunk(stack["session"], obs)
+    client = WebsocketClientPolicy("127.0.0.1", stack["port"], api_key=KEY)
+    assert client.get_server_metadata()["trained"] is False
+    via_ws = client.infer(openpi_dict(obs))
+    assert via_ws["actions"].shape == (50, 24) and via_ws["actions"].dtype == np.float32
+    np.testing.assert_array_equal(via_http.actions, via_zenoh.actions)
+    np.testing.assert_array_equal(via_http.actions, via_ws["actions"])
+    assert via_zenoh.obs_seq == 41 and via_zenoh.obs_stamp_ns == obs.header.stamp_ns
+    # and the same as the model called directly in this process (same seed, same config)
+    from services.inference.policy import LocalModelPolicy
+
+    direct = LocalModelPolicy.fresh("cpu-small", seed=0, device="cpu").infer(obs).actions
+    np.testing.assert_allclose(direct, via_http.actions, atol=1e-5)
+    # a bad observation gets an error text; the client raises and the connection keeps working
+    bad = openpi_dict(obs)
+    del bad["images"]["wrist_left"]
+    with pytest.raises(RuntimeError, match="images.wrist_left"):
+        client.infer(bad)
+    np.testing.assert_array_equal(client.infer(openpi_dict(obs))["actions"], via_http.actions)
+
+
+def test_auth_is_enforced_on_http_and_websocket(stack):
+    assert httpx.get(stack["url"] + "/v1/metadata").status_code == 401
+    assert httpx.get(stack["url"] + "/healthz").json()["status"] == "ok"
+    with pytest.raises(Exception, match="403"):
+        WebsocketClientPolicy("127.0.0.1", stack["port"], api_key="wrong")
+
+
+def test_zenoh_serves_several_robots_and_survives_bad_messages(stack):
+    session, keys = stack["session"], Keys()
+    counts: dict[str, list[int]] = {"a": [], "b": []}
+    subs = [Subscriber(session, keys.robot_chunk(r), ActionChunk, lambda m, k, r=r: counts[r].append(m.obs_seq))
+            for r in counts]
+    pubs = {r: Publisher(session, keys.robot_obs(r), Observation, image_format="jpeg")
+            for r in ("a", "b", "bad_img")}
+    t0 = time.monotonic()
+    seq = 0
+    while time.monotonic() - t0 < 4.0:
+        seq += 1
+        for r in ("a", "b"):
+            pubs[r].put(make_obs(seed=seq % 3, robot_id=r, seq=seq, step=seq))
+        pubs["bad_img"].put(make_obs(robot_id="bad_img", seq=seq, hw=(120, 160)))
+        session.put(keys.robot_obs("garbage"), b"\x00not msgpack")
+        time.sleep(1 / 30)
+    time.sleep(0.5)
+    for s in subs:
+        s.close()
+    for p in pubs.values():
+        p.close()
+    assert len(counts["a"]) >= 3 and len(counts["b"]) >= 3, counts
+    assert all(0 < s <= seq for s in counts["a"] + counts["b"])
+    assert counts["a"] == sorted(counts["a"])  # latest-only: never answers an older observation after a newer
+    text = httpx.get(stack["url"] + "/metrics").text
+    assert 'ew2d_inference_requests_total{outcome="bad_input",transport="zenoh"}' in text
+    assert 'ew2d_inference_obs_to_chunk_seconds_count{transport="zenoh"}' in text
+    assert ("inference", "inf-test") in alive_services(session, keys, timeout=2.0)
+
+
+def test_checkpoint_swap_in_the_running_server(stack):
+    import torch
+
+    from training.policy import PolicyModel, get_config, save_checkpoint
+
+    torch.manual_seed(123)
+    path = save_checkpoint(stack["tmp"] / "swap.safetensors", PolicyModel(get_config("cpu-small")),
+                           extra={"policy_id": "swapped"})
+    r = httpx.post(stack["url"] + "/v1/checkpoint", json={"path": str(path)}, headers=AUTH, timeout=60)
+    assert r.status_code == 200 and r.json()["policy_id"] == "swapped"
+    chunk = zenoh_chunk(stack["session"], make_obs(robot_id="after_swap", seq=3))
+    assert chunk.policy_id == "swapped"
+
+
+def test_zenoh_only_server_loads_a_checkpoint_every_k_cadence_and_stops_on_sigterm(stack):
+    import torch
+
+    from training.policy import PolicyModel, get_config, save_checkpoint
+
+    torch.manual_seed(5)
+    path = save_checkpoint(stack["tmp"] / "boot.safetensors", PolicyModel(get_config("cpu-small")),
+                           extra={"policy_id": "boot"})
+    keys = Keys("ew2dz")  # its own prefix: the other server does not answer these robots
+    proc = spawn("services.inference", "--no-http", "--checkpoint", str(path), "--instance", "inf-z",
+                 "--cadence", "every_k", "--every-k", "5", env={**stack["env"], "EW2D_KEY_PREFIX": keys.prefix})
+    session = stack["session"]
+    try:
+        wait_line(proc, "READY")
+        chunk = zenoh_chunk(session, make_obs(robot_id="zonly", seq=1000, step=1000), timeout=30, keys=keys)
+        assert chunk.policy_id == "boot"
+        steps: list[int] = []
+        sub = Subscriber(session, keys.robot_chunk("zonly"), ActionChunk, lambda m, k: steps.append(m.obs_seq))
+        with Publisher(session, keys.robot_obs("zonly"), Observation) as pub:
+            for i in range(60):  # steps restart at 0: a reset, served at once, then every >= 5 steps
+                pub.put(make_obs(robot_id="zonly", seq=i, step=i))
+                time.sleep(1 / 30)
+        time.sleep(0.5)
+        sub.close()
+        assert len(steps) >= 3 and steps[0] < 5, steps
+        assert all(b - a >= 5 for a, b in zip(steps, steps[1:])), steps
+        t0 = time.monotonic()
+        while ("inference", "inf-z") not in alive_services(session, keys, 1.0):
+            assert time.monotonic() - t0 < 10, "liveliness token never seen"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(15)
+    assert rc == 0
+    time.sleep(0.5)
+    assert ("inference", "inf-z") not in alive_services(session, keys, 1.0)
