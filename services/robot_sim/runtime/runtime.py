@@ -83,6 +83,7 @@ class RobotRuntime:
         self._last_status_mode = ""
         self._err_logged = 0
         self.last_sent: np.ndarray | None = None
+        self.extra_counters: Callable[[], dict[str, int]] = dict  # the adapter's own counters, for the status
         self.sync_to_robot()
 
     # ---- inputs (any thread)
@@ -284,6 +285,7 @@ class RobotRuntime:
     def _publish_status(self, k: int) -> None:
         counters = dict(self.counters)
         counters.update({f"safety_{n}": v for n, v in self.safety.counters.items()})
+        counters.update(self.extra_counters())
         msg = RobotStatus.create(seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, mode=self.mode,
                                  tick=k, active_chunk_seq=self.executor.active_seq, safety=self._flags,
                                  counters={n: int(v) for n, v in counters.items()})
