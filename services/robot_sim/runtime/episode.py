@@ -62,7 +62,7 @@ def run_episode_op(rt: "RobotRuntime", req: dict) -> dict:
         rt.watchdog.forget()
         rt._teleop = None
         rt.sync_to_robot()
-        rt.episode_step = 0
+        rt.episode_step, rt.mode = 0, "idle"
         rt.counters["episode_resets"] += 1
         out = {"ok": True, "reset": plain(info or {})}
     else:
