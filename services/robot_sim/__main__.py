@@ -46,7 +46,8 @@ def main(argv: list[str] | None = None,
     with make_robot(settings) as robot, open_session(bus) as session:
         run_node(robot, session, keys, settings.runtime_config(), camera_hz=camera_hz, stop=stop,
                  image_format=settings.image_format, jpeg_quality=settings.jpeg_quality,
-                 episode_timeout_s=settings.episode_timeout_s, on_ready=lambda: print("READY", flush=True))
+                 episode_timeout_s=settings.episode_timeout_s, realtime_priority=settings.realtime_priority,
+                 gil_switch_interval_s=settings.gil_switch_interval_s, on_ready=lambda: print("READY", flush=True))
     log.info("robot_sim %s: clean shutdown", settings.robot_id)
     return 0
 

@@ -10,6 +10,7 @@ for observations), so the control tick never waits on the bus; rendering runs on
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 from collections import deque
 from typing import Callable
@@ -94,13 +95,21 @@ class BusSink:
 
 def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: RuntimeConfig, *,
              camera_hz: float, stop: threading.Event, image_format: str = "jpeg", jpeg_quality: int = 90,
-             episode_timeout_s: float = 30.0, on_ready: Callable[[], None] | None = None) -> TickStats:
-    """Run the robot runtime on the bus until ``stop`` is set; returns the control loop's tick statistics."""
+             episode_timeout_s: float = 30.0, realtime_priority: int = 0, gil_switch_interval_s: float = 0.0,
+             on_ready: Callable[[], None] | None = None) -> TickStats:
+    """Run the robot runtime on the bus until ``stop`` is set; returns the control loop's tick statistics.
+
+    The control loop runs on its own thread (under SCHED_FIFO when ``realtime_priority`` > 0 and permitted);
+    ``gil_switch_interval_s`` > 0 shortens the interpreter's switch interval so the control thread waits less for
+    the GIL held by the render / publish threads.
+    """
     rid = config.robot_id
+    if gil_switch_interval_s > 0:
+        sys.setswitchinterval(gil_switch_interval_s)
     sink = BusSink(session, keys, rid, image_format, jpeg_quality)
     grabber = FrameGrabber(robot, camera_hz) if camera_hz > 0 and robot.camera_names() else None
     runtime = RobotRuntime(robot, config, sink, frames=(lambda: grabber.latest()[0]) if grabber else None)
-    sched = DeadlineScheduler(config.control_dt, runtime.safe_tick, stop)
+    sched = DeadlineScheduler(config.control_dt, runtime.safe_tick, stop, realtime_priority=realtime_priority)
     subs: list[Subscriber] = []
     runtime.extra_counters = lambda: {
         "missed_deadlines": sched.stats.missed, "obs_dropped_by_bus": sink.dropped_obs,
@@ -130,9 +139,15 @@ def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: 
                     break
         log.info("robot %s: %.1f Hz control, cameras %s at %.1f Hz", rid, 1 / config.control_dt,
                  ",".join(robot.camera_names()) if grabber else "off", camera_hz if grabber else 0.0)
+        control = threading.Thread(target=sched.run, name="control-loop", daemon=True)
+        control.start()
         if on_ready:
             on_ready()
-        stats = sched.run()
+        while control.is_alive() and not stop.wait(0.2):
+            pass
+        stop.set()
+        control.join(10.0)
+        stats = sched.stats
     finally:
         token.undeclare()
         queryable.undeclare()
@@ -142,6 +157,7 @@ def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: 
             grabber.close()
         sink.close()
         rejected = sum(s.stats.rejected for s in subs)
+        log.info("robot %s control loop ran %s real-time priority", rid, "with" if sched.realtime else "without")
         log.info("robot %s stopped after %d ticks (%d bad messages dropped, %d tick errors): %s", rid,
                  runtime.counters["ticks"], rejected, runtime.counters["tick_errors"], stats_summary(sched.stats))
     return stats

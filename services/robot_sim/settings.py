@@ -39,6 +39,8 @@ class RobotSimSettings(BaseSettings):
     takeover_arm_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # rad
     takeover_hand_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # normalised
     episode_timeout_s: Annotated[float, Field(gt=0.0)] = 30.0
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10  # SCHED_FIFO for the control thread (0: off)
+    gil_switch_interval_s: Annotated[float, Field(ge=0.0, le=0.1)] = 0.0005  # 0: keep Python's 5 ms
 
     @field_validator("cameras", mode="before")
     @classmethod

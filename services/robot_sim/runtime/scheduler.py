@@ -4,12 +4,32 @@ are skipped and counted, and the schedule stays on the original grid."""
 
 from __future__ import annotations
 
+import logging
+import os
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+
+log = logging.getLogger("ew2d.robot_sim.scheduler")
+
+
+def use_realtime_priority(priority: int) -> bool:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (Linux; needs CAP_SYS_NICE). False if refused.
+
+    The control thread sleeps most of each period, so a real-time class costs the rest of the machine little and
+    removes the wake-up latency other busy processes would add to every tick.
+    """
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (AttributeError, OSError) as e:
+        log.warning("real-time priority %d refused (%s): running under the normal scheduler", priority, e)
+        return False
 
 
 @dataclass
@@ -51,15 +71,19 @@ class DeadlineScheduler:
 
     def __init__(self, period: float, fn: Callable[[], object], stop: threading.Event | None = None,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                 stats: TickStats | None = None):
+                 stats: TickStats | None = None, realtime_priority: int = 0):
         if period <= 0:
             raise ValueError(f"period must be positive, got {period}")
         self.period, self.fn = period, fn
         self.stop = stop or threading.Event()
         self.clock, self.sleep = clock, sleep
         self.stats = stats or TickStats()
+        self.realtime_priority = realtime_priority
+        self.realtime = False
 
     def run(self, max_ticks: int | None = None) -> TickStats:
+        """Tick until ``stop`` (or ``max_ticks``); a real-time priority, if asked for, applies to this thread."""
+        self.realtime = use_realtime_priority(self.realtime_priority)
         t0 = self.clock()
         k = 0
         n = 0
