@@ -126,3 +126,26 @@ class ArmKinematics:
             dq = np.clip(p.step * dq, -p.max_dq, p.max_dq)
             q[:N_ARM] = np.clip(q[:N_ARM] + dq, self.lower, self.upper)
         return q[:N_ARM].copy(), False, pos_err
+
+    def ik_near(self, target: pin.SE3, q_near, n_restarts: int = 24, seed: int = 0
+                ) -> tuple[np.ndarray, bool, float]:
+        """IK from ``q_near`` first, then from deterministic restarts; the converged solution nearest ``q_near``.
+
+        For free-space moves (the expert interpolates joints towards it): avoids the local minima that a single
+        warm start falls into when the target is far.
+        """
+        q_near = np.asarray(q_near, float)
+        q, ok, err = self.ik(target, q_near)
+        if ok:
+            return q, ok, err
+        rng = np.random.default_rng(seed)
+        best, best_key = (q, ok, err), (1, err)
+        for _ in range(n_restarts):
+            q0 = rng.uniform(self.lower, self.upper)
+            q0[0] = q_near[0] + rng.normal(0.0, 0.3)  # stay on the same side of the base
+            qi, oki, erri = self.ik(target, q0)
+            key = (0, float(np.linalg.norm(qi - q_near))) if oki else (1, erri)
+            if key < best_key:
+                best, best_key = (qi, oki, erri), key
+        return best
+

@@ -6,7 +6,7 @@ ARM_BASES = {"left": (0.0, 0.27, 0.0), "right": (0.0, -0.27, 0.0)}  # Piper base
 TABLE_TOP_Z = 0.0
 TABLE_CENTER_XY = (0.30, 0.0)
 TABLE_HALF = (0.42, 0.6, 0.02)
-TOP_CAMERA = {"eye": (0.10, 0.0, 0.82), "target": (0.34, 0.0, 0.0)}
+TOP_CAMERA = {"eye": (0.08, 0.0, 0.95), "target": (0.36, 0.0, 0.0)}
 # Wrist camera in the hand frame: behind the back of the hand, looking along the fingers.
-WRIST_CAMERA = {"eye": (-0.05, 0.0, 0.0), "target": (0.05, 0.0, 0.16), "up": (-1.0, 0.0, 0.0)}
+WRIST_CAMERA = {"eye": (-0.085, 0.0, 0.03), "target": (0.15, 0.0, 0.22), "up": (-1.0, 0.0, 0.0)}
 HEAD_HOME = {"eye": (-0.28, 0.0, 0.62), "target": (0.34, 0.0, 0.02)}  # where a person's head would be

@@ -1,0 +1,134 @@
+"""Scripted IK expert (Pinocchio damped least squares) that solves the sim tasks; the robot-demo source.
+
+``Expert(robot).act() -> q24`` once per control step (privileged access to the scene: object poses);
+``run_expert_episode(config, seed, store=None)`` runs one episode in-process (no bus) and can record it into an
+``EpisodeStore`` (source "R": images when rendering, q, the command actually sent, instruction, task, seed).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from shared import action_layout as al
+from services.robot_sim.config import SimConfig
+from services.robot_sim.kinematics import ArmKinematics
+from services.robot_sim.mujoco_robot import MujocoRobot
+from services.robot_sim.tasks import plans
+from services.robot_sim.tasks.script import ArmScript
+
+HAND_SLICES = {"left": al.LEFT_HAND, "right": al.RIGHT_HAND}
+ARM_SLICES = {"left": al.LEFT_ARM, "right": al.RIGHT_ARM}
+
+
+class Scene:
+    """What a plan may look at: object poses, the task, shared flags between the two arms' scripts."""
+
+    def __init__(self, robot: MujocoRobot):
+        self.robot = robot
+        self.flags: dict[str, Any] = {}
+        self.scripts: dict[str, ArmScript] = {}
+
+    @property
+    def task(self):
+        return self.robot.task
+
+    def pose(self, body: str) -> pin.SE3:
+        with self.robot.lock:
+            b = self.robot.data.body(body)
+            return pin.SE3(b.xmat.reshape(3, 3).copy(), b.xpos.copy())
+
+    def joint(self, name: str) -> float:
+        with self.robot.lock:
+            return float(self.robot.data.joint(name).qpos[0])
+
+    def label(self, side: str) -> str:
+        return self.scripts[side].label
+
+
+class Expert:
+    """Per-step joint targets from the task's plan: palm waypoints -> IK (warm-started), hands interpolated."""
+
+    def __init__(self, robot: MujocoRobot):
+        self.robot = robot
+        self.kin = {side: ArmKinematics(side) for side in al.SIDES}
+        self.scene = Scene(robot)
+        q = robot.read_state().q
+        self.q_cmd = q.copy()
+        starts = {s: (self.kin[s].fk(q[ARM_SLICES[s]]), q[HAND_SLICES[s]]) for s in al.SIDES}
+        self.scene.scripts = {s: ArmScript(wps, *starts[s]) for s, wps in plans.make(robot.task.name, self.scene,
+                                                                                     starts).items()}
+        self.ik_failures = 0
+        self.t = 0.0
+        self._joint_seg: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def done(self) -> bool:
+        return all(s.done for s in self.scene.scripts.values())
+
+    def act(self) -> np.ndarray:
+        q = self.q_cmd.copy()
+        for side, script in self.scene.scripts.items():
+            pose, hand = script.target(self.scene, self.t)
+            index, s, wp, end_pose = script.segment
+            if wp is not None and wp.joint_space:
+                seg = self._joint_seg.get(side)
+                if seg is None or seg[0] != index:  # a new free-space segment: solve its end once
+                    q_from = q[ARM_SLICES[side]].copy()
+                    q_to, ok, _ = self.kin[side].ik_near(end_pose, q_from)
+                    self.ik_failures += int(not ok)
+                    seg = self._joint_seg[side] = (index, q_from, q_to)
+                q_arm = seg[1] + s * (seg[2] - seg[1])
+            else:
+                q_arm, ok, _ = self.kin[side].ik(pose, q[ARM_SLICES[side]])
+                self.ik_failures += int(not ok)
+            q[ARM_SLICES[side]] = q_arm
+            q[HAND_SLICES[side]] = np.clip(hand, 0.0, 1.0)
+        self.t += self.robot.control_dt
+        self.q_cmd = al.clip(q)
+        return self.q_cmd.copy()
+
+
+def run_expert_episode(config: SimConfig, seed: int, store=None, robot: MujocoRobot | None = None,
+                       max_steps: int | None = None, stop_on_success: bool = False) -> dict:
+    """One expert episode in-process; records to ``store`` (an ``EpisodeStore``) when given."""
+    own = robot is None
+    robot = robot or MujocoRobot(config.with_(seed=seed))
+    try:
+        robot.connect()
+        info = robot.reset(config.task, seed)
+        expert = Expert(robot)
+        steps_max = max_steps or info["max_steps"]
+        writer_cm = None
+        if store is not None:
+            writer_cm = store.begin_episode(source="R", instruction=robot.instruction, task=robot.task.name,
+                                            seed=int(seed), robot_id=robot.robot_id, generator="scripted_expert")
+        writer = writer_cm.__enter__() if writer_cm is not None else None
+        try:
+            steps = 0
+            while steps < steps_max and not expert.done:
+                state = robot.read_state()
+                images = robot.read_cameras() if (writer is not None and config.render) else None
+                sent = robot.send_joint_target(expert.act())
+                if writer is not None:
+                    writer.add_step(q=state.q, dq=state.dq, action=sent, images=images)
+                steps += 1
+                if stop_on_success and robot.task_status()["success"]:
+                    break
+            status = robot.task_status()
+            result = {"success": bool(status["success"]), "score": int(status["score"]), "steps": steps,
+                      "subtasks": status["subtasks"], "seed": int(seed), "ik_failures": expert.ik_failures}
+            if writer is not None:
+                writer.set_meta(success=result["success"], score=result["score"], subtasks=status["subtasks"])
+        except BaseException as e:
+            if writer_cm is not None:
+                writer_cm.__exit__(type(e), e, e.__traceback__)
+            raise
+        if writer_cm is not None:
+            writer_cm.__exit__(None, None, None)
+        return result
+    finally:
+        if own:
+            robot.close()

@@ -1,0 +1,102 @@
+"""Task interface: objects added to the scene, seeded randomisation, sequential subtask scoring (10 points)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from services.robot_sim.model import names
+
+
+@dataclass(frozen=True)
+class Subtask:
+    name: str
+    points: int
+
+
+class Task(ABC):
+    """One scene + scoring rule. Subtasks count in order: one latches only after all earlier ones have."""
+
+    name: str = ""
+    instruction: str = ""
+    subtasks: tuple[Subtask, ...] = ()
+    max_steps: int = 900  # default episode budget at 30 Hz
+
+    def __init__(self):
+        if sum(s.points for s in self.subtasks) != 10:
+            raise ValueError(f"task {self.name}: subtask points must sum to 10")
+        self._model: mujoco.MjModel | None = None
+
+    @abstractmethod
+    def add_to_spec(self, spec: mujoco.MjSpec) -> None:
+        """Add the task's bodies to the scene."""
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Cache ids after compilation."""
+        self._model = model
+        robot = [g for g in range(model.ngeom) if model.geom_contype[g] == names.ROBOT_GEOM_GROUP]
+        self._robot_geoms = np.array(robot, int)
+        self._robot_geom_set = frozenset(robot)
+
+    @abstractmethod
+    def randomize(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Place the objects for one episode (called after mj_resetData, before the settle steps)."""
+
+    @abstractmethod
+    def conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, bool]:
+        """The current (unlatched) truth of each subtask's condition, by subtask name."""
+
+    # ---- helpers for subclasses
+    def robot_touches(self, data: mujoco.MjData, geom_ids) -> bool:
+        ids = set(np.atleast_1d(geom_ids).tolist())
+        for c in data.contact[: data.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 in ids and g2 in self._robot_geom_set) or (g2 in ids and g1 in self._robot_geom_set):
+                return True
+        return False
+
+    def touching(self, data: mujoco.MjData, geoms_a, geoms_b) -> bool:
+        a, b = set(np.atleast_1d(geoms_a).tolist()), set(np.atleast_1d(geoms_b).tolist())
+        for c in data.contact[: data.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 in a and g2 in b) or (g2 in a and g1 in b):
+                return True
+        return False
+
+
+class Progress:
+    """Latches subtask completion in order; score = points of latched subtasks."""
+
+    def __init__(self, task: Task):
+        self.task = task
+        self.done = {s.name: False for s in task.subtasks}
+        self.done_step: dict[str, int] = {}
+
+    def update(self, model, data, step: int) -> None:
+        if all(self.done.values()):
+            return
+        cond = self.task.conditions(model, data)
+        for s in self.task.subtasks:
+            if self.done[s.name]:
+                continue
+            if cond[s.name]:
+                self.done[s.name] = True
+                self.done_step[s.name] = step
+            else:
+                break
+
+    @property
+    def score(self) -> int:
+        return sum(s.points for s in self.task.subtasks if self.done[s.name])
+
+    @property
+    def success(self) -> bool:
+        return all(self.done.values())
+
+    def status(self) -> dict:
+        return {"task": self.task.name, "score": self.score, "success": self.success,
+                "subtasks": dict(self.done), "points": {s.name: s.points for s in self.task.subtasks},
+                "done_step": dict(self.done_step)}

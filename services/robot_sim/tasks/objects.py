@@ -1,0 +1,48 @@
+"""Building blocks for task scenes: free rigid objects, mocap target pads, pose helpers for free joints."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from services.robot_sim.model import names
+
+OBJECT_FRICTION = (1.0, 0.01, 0.001)
+ENV = {"contype": names.ENV_CONTYPE, "conaffinity": names.ENV_CONTYPE | names.ROBOT_GEOM_GROUP}
+
+
+def add_free_box(spec: mujoco.MjSpec, name: str, half, mass: float, rgba, pos=(0.3, 0.0, 0.1)):
+    body = spec.worldbody.add_body(name=name, pos=list(pos))
+    body.add_freejoint(name=f"{name}_free")
+    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), mass=mass, rgba=list(rgba),
+                  friction=list(OBJECT_FRICTION), condim=4, solref=[0.004, 1.0], **ENV)
+    return body
+
+
+def add_target_pad(spec: mujoco.MjSpec, name: str, half_xy, rgba=(0.2, 0.7, 0.3, 1.0)):
+    """A flat visual marker on the table top, moved per episode through its mocap body."""
+    body = spec.worldbody.add_body(name=name, pos=[0.3, 0.0, 0.0005], mocap=True)
+    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_xy[0], half_xy[1], 0.0005],
+                  rgba=list(rgba), contype=0, conaffinity=0)
+    return body
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def set_free_pose(model, data, body: str, pos, quat=(1, 0, 0, 0)) -> None:
+    j = model.body(body).jntadr[0]
+    adr, dadr = model.jnt_qposadr[j], model.jnt_dofadr[j]
+    data.qpos[adr:adr + 3] = pos
+    data.qpos[adr + 3:adr + 7] = quat
+    data.qvel[dadr:dadr + 6] = 0.0
+
+
+def body_pose(data, body: str) -> tuple[np.ndarray, np.ndarray]:
+    b = data.body(body)
+    return b.xpos.copy(), b.xmat.reshape(3, 3).copy()
+
+
+def body_speed(data, body: str) -> float:
+    return float(np.linalg.norm(data.body(body).cvel[3:]))

@@ -1,0 +1,61 @@
+"""Expert plan for open_box: the left hand grips the lid's handle and slides the lid open along its rails; then
+the right hand picks the toy out of the box and puts it on the pad."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from services.robot_sim.tasks.grasp import GRASP_DZ, GRASP_PITCH, bar_heading, pick, place
+from services.robot_sim.tasks.open_box import HANDLE_Z, LID_OPEN_M, LID_TRAVEL, TOY_HALF, WALL_H
+from services.robot_sim.tasks.script import HAND_OPEN, HAND_POWER, HAND_THUMB_IN, Waypoint, palm_down
+
+PULL_M = LID_TRAVEL - 0.015  # stop just short of the rail's end
+CARRY_Z = 0.20
+
+
+def handle_grasp(scene, dz: float) -> pin.SE3:
+    lid = scene.pose("lid")
+    handle = lid * pin.SE3(np.eye(3), np.array([0.0, 0.0, HANDLE_Z]))
+    rot = palm_down(bar_heading(handle.rotation), GRASP_PITCH)
+    return pin.SE3(rot, handle.translation + np.array([0.0, 0.0, dz]))
+
+
+def _shift(dx=0.0, dy=0.0, dz=0.0):
+    def pose(scene):
+        cur = scene.current_pose
+        return pin.SE3(cur.rotation, cur.translation + np.array([dx, dy, dz]))
+    return pose
+
+
+def _pull(scene) -> pin.SE3:
+    """The grip moved along the rails by what is left of the lid's travel."""
+    left = PULL_M - scene.task.lid_opening(scene.robot.data)
+    return _shift(dy=max(left, 0.0))(scene)
+
+
+def _fixed(pose: pin.SE3):
+    return lambda scene: pose
+
+
+def plan(scene, starts) -> dict:
+    left = [
+        Waypoint(1.3, lambda s: handle_grasp(s, 0.10), HAND_THUMB_IN, "hover_handle", joint_space=True),
+        Waypoint(0.9, lambda s: handle_grasp(s, GRASP_DZ), None, "descend_handle"),
+        Waypoint(0.7, None, HAND_POWER, "grip_handle"),
+        Waypoint(0.2, None, None, "settle"),
+        Waypoint(2.0, _pull, None, "slide_lid"),
+        Waypoint(0.5, None, HAND_THUMB_IN, "release_lid"),
+        Waypoint(0.3, None, HAND_OPEN, "open_hand"),
+        Waypoint(0.7, _shift(dz=0.08), None, "retreat"),
+        Waypoint(1.5, _fixed(starts["left"][0]), None, "home", joint_space=True),
+    ]
+    lid_open = lambda s: (s.task.lid_opening(s.robot.data) > LID_OPEN_M  # noqa: E731
+                          and s.label("left") in ("retreat", "home", "done"))
+    right = [
+        Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
+        *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
+        *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z),
+        Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True),
+    ]
+    return {"left": left, "right": right}
