@@ -102,11 +102,13 @@ class SceneRenderer:
         out = {}
         for name in cameras:
             out[name] = self._draw(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name), None)
-        for name, (cam, pos, mat) in posed.items():
-            out[name] = self._draw(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam), (pos, mat))
+        for name, spec in posed.items():
+            cam, pos, mat = spec[:3]
+            hidden = spec[3] if len(spec) > 3 else ()
+            out[name] = self._draw(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam), (pos, mat), hidden)
         return out
 
-    def _draw(self, cam_id: int, pose) -> np.ndarray:
+    def _draw(self, cam_id: int, pose, hidden_groups=()) -> np.ndarray:
         if cam_id < 0:
             raise KeyError("unknown camera")
         d = self._data
@@ -116,7 +118,12 @@ class SceneRenderer:
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         cam.fixedcamid = cam_id
-        mujoco.mjv_updateScene(self.model, d, self._opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        opt = self._opt
+        if hidden_groups:
+            opt = mujoco.MjvOption()
+            for g in hidden_groups:
+                opt.geomgroup[g] = 0
+        mujoco.mjv_updateScene(self.model, d, opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
         mujoco.mjr_render(self._rect, self._scene, self._con)
         h, w = self.hw
         rgb = np.empty((h, w, 3), np.uint8)
@@ -125,7 +132,7 @@ class SceneRenderer:
 
     # ---- any thread
     def render(self, snap: Snapshot, cameras=(), posed: dict | None = None) -> dict[str, np.ndarray]:
-        """Render ``cameras`` (model camera names) and ``posed`` {out_name: (camera, pos, 3x3 mat)}."""
+        """Render ``cameras`` (model camera names) and ``posed`` {out_name: (camera, pos, 3x3 mat[, hidden groups])}."""
         if not self._thread.is_alive():
             raise RuntimeError("renderer is closed")
         reply: queue.Queue = queue.Queue(maxsize=1)

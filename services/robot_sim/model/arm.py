@@ -21,6 +21,7 @@ _LINK_GEOMS = {
     "link6": [("cylinder", (0, 0, 0, 0, 0, 0.015), 0.03, True)],
 }
 ARMATURE = (0.05, 0.05, 0.03, 0.01, 0.01, 0.01)  # reflected rotor inertia [kg m^2]
+ROBOT_VISUAL_GROUP = 1  # geom group of every robot geom (for hiding the robot in a rendering)
 JOINT_DAMPING = 0.0  # all damping comes from the PD law's Kd (eq. 16)
 
 
@@ -42,7 +43,7 @@ def robot_geom(g, collides: bool, friction=(0.9, 0.01, 0.001)) -> None:
     g.contype = names.ROBOT_GEOM_GROUP if collides else 0
     g.conaffinity = 0
     g.friction = list(friction)
-    g.group = 1
+    g.group = ROBOT_VISUAL_GROUP
 
 
 def add_arm(spec: mujoco.MjSpec, side: str, base_pos, base_quat=(1, 0, 0, 0), gravcomp: bool = True):

@@ -9,4 +9,5 @@ TABLE_HALF = (0.42, 0.6, 0.02)
 TOP_CAMERA = {"eye": (0.08, 0.0, 0.95), "target": (0.36, 0.0, 0.0)}
 # Wrist camera in the hand frame: behind the back of the hand, looking along the fingers.
 WRIST_CAMERA = {"eye": (-0.085, 0.0, 0.03), "target": (0.15, 0.0, 0.22), "up": (-1.0, 0.0, 0.0)}
-HEAD_HOME = {"eye": (-0.28, 0.0, 0.62), "target": (0.34, 0.0, 0.02)}  # where a person's head would be
+HEAD_HOME = {"eye": (-0.12, 0.0, 0.72), "target": (0.38, 0.0, 0.0)}  # where a person's head would be
+EGO_FOVY_DEG = 60.0  # head-mounted cameras are wider than the D435 colour camera

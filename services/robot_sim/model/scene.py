@@ -14,7 +14,7 @@ from services.robot_sim.model.figures import HAND_CHANNEL_JOINTS, PIPER, REVO2
 from services.robot_sim.model.frames import look_at_matrix, matrix_to_quat
 from services.robot_sim.model.hand import add_hand
 from services.robot_sim.model.layout import (
-    ARM_BASES, HEAD_HOME, TABLE_CENTER_XY, TABLE_HALF, TABLE_TOP_Z, TOP_CAMERA, WRIST_CAMERA,
+    ARM_BASES, EGO_FOVY_DEG, HEAD_HOME, TABLE_CENTER_XY, TABLE_HALF, TABLE_TOP_Z, TOP_CAMERA, WRIST_CAMERA,
 )
 
 if TYPE_CHECKING:
@@ -87,7 +87,7 @@ def build_spec(cfg: "SimConfig", task: "Task | None" = None) -> mujoco.MjSpec:
         hand = add_hand(spec, flange, side, gravcomp=cfg.gravity_compensation)
         _camera(hand, f"wrist_{side}", fovy=cfg.camera_fovy_deg, **WRIST_CAMERA)
     _camera(spec.worldbody, "top", fovy=cfg.camera_fovy_deg, **TOP_CAMERA)
-    _camera(spec.worldbody, names.EGO_CAMERA, fovy=cfg.camera_fovy_deg, **HEAD_HOME)
+    _camera(spec.worldbody, names.EGO_CAMERA, fovy=EGO_FOVY_DEG, **HEAD_HOME)
     _actuators(spec, cfg)
     if task is not None:
         task.add_to_spec(spec)
