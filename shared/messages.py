@@ -79,6 +79,9 @@ class Message(_Model):
 
 
 class Observation(Message):
+    """What the robot publishes every control tick: ``header.seq`` is the global tick, ``step`` the ticks since the
+    episode reset."""
+
     SCHEMA: ClassVar[str] = "ew2d.Observation"
     IMAGE_FIELDS: ClassVar[tuple[str, ...]] = ("images",)
 
@@ -112,6 +115,9 @@ class Observation(Message):
 
 
 class ActionChunk(Message):
+    """A chunk computed from the observation with ``header.seq == obs_seq`` (stamped ``obs_stamp_ns``):
+    ``actions[i]`` is meant for control tick ``obs_seq + 1 + i``, every ``dt`` seconds."""
+
     SCHEMA: ClassVar[str] = "ew2d.ActionChunk"
 
     robot_id: Id

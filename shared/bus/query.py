@@ -34,7 +34,10 @@ def serve(session: zenoh.Session, key: str, handler: Callable[[dict], dict]) -> 
         except Exception as e:  # reported to the caller, never raised into zenoh
             log.warning("query on %s failed: %s", key, e)
             reply = {"error": f"{type(e).__name__}: {e}"}
-        query.reply(query.key_expr, _pack(reply))
+        try:
+            query.reply(query.key_expr, _pack(reply))
+        finally:
+            query.drop()  # zenoh finalises a query only when it is dropped; a lingering reference would stall it
 
     return session.declare_queryable(key, on_query)
 
