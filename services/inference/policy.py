@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -22,6 +23,7 @@ from shared.action_layout import ACTION_DIM, CONTROL_DT, LOWER, NAMES, UPPER
 from shared.errors import DecodeError
 from shared.messages import ActionChunk, Observation
 from training.policy import PolicyModel, get_config, load_checkpoint
+from training.policy.preprocess import resize_image
 
 
 def _inner_f32(limit: np.ndarray, toward: float) -> np.ndarray:
@@ -76,15 +78,31 @@ def check_observation(obs: Observation, cameras: tuple[str, ...], camera_hw: tup
             raise ObservationError(f"images.{c}", f"image must be {want[0]}x{want[1]}x3 RGB uint8", list(shape))
 
 
-def observation_batch(obs: Observation, cameras: tuple[str, ...]) -> dict:
-    """One Observation -> the model's batch dict (B = 1), on CPU; the model moves it to its device."""
-    images = {}
-    for c in cameras:
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="img")
+    return _POOL
+
+
+def observation_batch(obs: Observation, cameras: tuple[str, ...], input_hw: tuple[int, int]) -> dict:
+    """One Observation -> the model's batch dict (B = 1), on CPU; the model moves it to its device.
+
+    The cameras are decoded (JPEG/PNG, if they came compressed) and resized to the model's input size in parallel
+    threads (OpenCV releases the GIL): ``training.policy.preprocess.resize_image``, as training should do too.
+    """
+
+    def prepare(c: str) -> torch.Tensor:
         try:
             px = obs.images[c]
         except DecodeError as e:  # a JPEG that fails to decode surfaces on first access
             raise ObservationError(e.field, e.problem, e.value) from None
-        images[c] = torch.from_numpy(np.ascontiguousarray(px))[None]
+        return torch.from_numpy(np.ascontiguousarray(resize_image(px, input_hw)))[None]
+
+    images = dict(zip(cameras, _pool().map(prepare, cameras)))
     return {"images": images, "q": torch.from_numpy(np.asarray(obs.q, np.float32))[None],
             "instruction": [obs.instruction]}
 
@@ -130,7 +148,7 @@ class LocalModelPolicy:
     def actions(self, obs: Observation) -> np.ndarray:
         """The raw chunk (horizon, 24) float32 for one observation."""
         check_observation(obs, self.config.cameras, self.config.camera_hw)
-        batch = observation_batch(obs, self.config.cameras)
+        batch = observation_batch(obs, self.config.cameras, self.config.input_hw)
         dev = self.model.device
         gen = torch.Generator(device=dev).manual_seed(noise_seed(self.seed, obs))
         with self._lock, torch.inference_mode():

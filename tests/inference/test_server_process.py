@@ -92,6 +92,25 @@ def test_three_transports_return_the_same_chunk(stack):
     np.testing.assert_array_equal(client.infer(openpi_dict(obs))["actions"], via_http.actions)
 
 
+def test_remote_policy_plugs_into_another_host(stack):
+    """HttpPolicy is a Policy: a second host (a proxy) serves the remote model; bad input stays a clear error."""
+    from services.inference.client import HttpPolicy
+    from services.inference.host import PolicyHost
+    from services.inference.policy import ObservationError
+
+    obs = make_obs(seed=8, robot_id="proxy", seq=2)
+    with HttpPolicy(stack["url"], api_key=KEY, image_format="raw") as remote:
+        assert remote.metadata["policy_id"] and remote.metadata["remote"] == stack["url"]
+        proxy = PolicyHost(remote)
+        chunk, _ = proxy.act(obs, "proxy")
+        direct = httpx.post(stack["url"] + "/v1/act", content=codec.encode(obs, image_format="raw"), headers=MP)
+        np.testing.assert_array_equal(chunk.actions, codec.decode(direct.content, ActionChunk).actions)
+        with pytest.raises(ObservationError) as e:
+            remote.infer(make_obs(cams=("top",)))
+        assert e.value.field == "images.wrist_left"
+        remote.reset()
+
+
 def test_auth_is_enforced_on_http_and_websocket(stack):
     assert httpx.get(stack["url"] + "/v1/metadata").status_code == 401
     assert httpx.get(stack["url"] + "/healthz").json()["status"] == "ok"
