@@ -1,0 +1,79 @@
+"""Predictors and cascade as the Appendix describes them; the fused inference path equals eager."""
+
+import pytest
+import torch
+
+from training.geoformer.config import GeoFormerConfig, get_config
+from training.geoformer.critic import Critic
+from training.geoformer.model import FusedCascade, GeoFormer, Predictor, same_size
+
+
+def test_paper_architecture_shapes_and_init():
+    cfg = get_config("paper")
+    torch.manual_seed(0)
+    pred = Predictor(cfg)
+    assert [c.out_channels for c in pred.convs] == [32, 64, 128, 256, 512]
+    assert [c.in_channels for c in pred.convs] == [6, 38, 70, 134, 262]  # pooled 6-ch input at every scale
+    assert all(c.kernel_size == (4, 4) and c.stride == (2, 2) for c in pred.convs)
+    # TF SAME: 240x320 -> 120x160 -> 60x80 -> 30x40 -> 15x20 -> 8x10
+    assert (same_size(240, 5), same_size(320, 5)) == (8, 10)
+    assert pred.fc.in_features == 518 * 8 * 10 and pred.fc.out_features == 256
+    assert pred.head.out_features == 8
+    w = torch.cat([m.weight.flatten() for m in pred.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear))])
+    assert w.std().item() == pytest.approx(0.02, rel=0.02) and abs(w.mean().item()) < 1e-3
+    assert all(float(m.bias.detach().abs().max()) == 0.0 for m in pred.modules() if hasattr(m, "bias") and m.bias is not None)
+    assert not any(isinstance(m, (torch.nn.BatchNorm2d, torch.nn.GroupNorm, torch.nn.LayerNorm))
+                   for m in pred.modules())
+
+
+def test_critic_architecture():
+    cfg = get_config("paper")
+    critic = Critic(cfg)
+    assert [c.kernel_size for c in critic.convs] == [(4, 4)] * 5
+    assert critic.score_map.kernel_size == (3, 3) and critic.score_map.out_channels == 1
+    w = torch.cat([c.weight.flatten() for c in critic.convs])
+    assert w.std().item() == pytest.approx(0.01, rel=0.03)
+    out = critic(torch.rand(2, 3, 240, 320))
+    assert out.shape == (2, 1, 8, 10)
+    assert critic.score(torch.rand(2, 3, 240, 320)).shape == (2,)
+
+
+def test_cascade_has_independent_predictors_and_sums_residuals():
+    cfg = get_config("tiny")
+    torch.manual_seed(0)
+    model = GeoFormer(cfg)
+    assert len(model.predictors) == 5
+    assert not torch.equal(model.predictors[0].fc.weight, model.predictors[1].fc.weight)
+    ego, rob = torch.rand(3, 3, 48, 64), torch.rand(3, 3, 48, 64)
+    p0 = torch.randn(3, 8) * 0.1
+    p, deltas = model(ego, rob, p0)
+    assert deltas.shape == (5, 3, 8)
+    assert torch.allclose(p, p0 + deltas.sum(0), atol=1e-6)
+    with pytest.raises(ValueError, match="GeoFormer wants"):
+        model(torch.rand(1, 3, 40, 64), torch.rand(1, 3, 40, 64))
+
+
+@pytest.mark.parametrize("name,batch", [("tiny", 3), ("paper", 2)])
+def test_fused_inference_equals_eager(name, batch):
+    cfg = get_config(name)
+    torch.manual_seed(1)
+    eager = GeoFormer(cfg).eval()
+    twin = GeoFormer(cfg).eval()
+    twin.load_state_dict(eager.state_dict())
+    fused = FusedCascade(twin)
+    ego, rob = torch.rand(batch, 3, cfg.height, cfg.width), torch.rand(batch, 3, cfg.height, cfg.width)
+    with torch.no_grad():
+        ref = eager(ego, rob)[0]
+    assert (fused(ego, rob) - ref).abs().max().item() < 1e-4
+    assert ref.abs().max().item() > 1e-2  # a non-trivial output, so the comparison means something
+
+
+def test_odd_resolution_config_builds_and_runs():
+    cfg = GeoFormerConfig(height=45, width=61, widths=(4, 4, 8, 8, 8), fc_dim=8)
+    model = GeoFormer(cfg)
+    p, _ = model(torch.rand(1, 3, 45, 61), torch.rand(1, 3, 45, 61))
+    assert p.shape == (1, 8)
+    with pytest.raises(ValueError, match="height/width"):
+        GeoFormerConfig(height=16)
+    with pytest.raises(KeyError, match="valid"):
+        get_config("nope")

@@ -1,0 +1,65 @@
+"""Warp conventions: identity, support mask, OpenCV pixel equivalence, and the inverse alignment (eq. 5 / eq. 14)
+undoing a homography applied with OpenCV, at two resolutions."""
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from training.geoformer.evaluate import p_zoom, synthetic_world
+from training.geoformer.model import Aligner
+from training.geoformer.sl3 import sl3_exp
+from training.geoformer.warp import pixel_matrices, support_mask, warp, warp_with_mask
+
+
+def scene(h, w, seed=0):
+    return np.clip(synthetic_world(h, w, np.random.default_rng(seed)), 0, 255).astype(np.uint8)
+
+
+def test_identity_warp_and_full_support():
+    img = torch.rand(2, 3, 24, 32)
+    T = torch.eye(3).expand(2, 3, 3).contiguous()
+    out, mask = warp_with_mask(img, T)
+    assert torch.allclose(out, img, atol=1e-5)
+    assert torch.allclose(mask, torch.ones_like(mask))
+
+
+def test_support_mask_of_a_shift_by_hand():
+    # sample at x + 1 (normalized): the right half of the output falls outside the source -> coverage 1/2
+    T = torch.tensor([[[1.0, 0, 1.0], [0, 1, 0], [0, 0, 1]]])
+    m = support_mask(T, (8, 33))
+    assert m.mean().item() == pytest.approx(0.5, abs=0.04)
+    assert m[0, 0, :, :10].min() == 1.0 and m[0, 0, :, -10:].max() == 0.0
+
+
+@pytest.mark.parametrize("size", [(60, 80), (120, 160)])
+def test_pixel_matrix_reproduces_kornia_warp_in_opencv(size):
+    h, w = size
+    img = scene(h, w)
+    T = sl3_exp(p_zoom(0.8, 0.1, -0.05, 0.03, 0.02))[None].float()
+    ours = warp(torch.from_numpy(img).permute(2, 0, 1)[None].float(), T)[0].permute(1, 2, 0).numpy()
+    H = pixel_matrices(T, h, w)["robot_to_ego"][0].double().numpy()
+    theirs = cv2.warpPerspective(img.astype(np.float32), H, (w, h), flags=cv2.INTER_LINEAR)
+    inner = (slice(2, -2), slice(2, -2))
+    assert np.abs(ours[inner] - theirs[inner]).mean() < 0.5  # same sampling up to interpolation rounding
+
+
+@pytest.mark.parametrize("size", [(240, 320), (480, 640)])
+def test_inverse_align_undoes_opencv_homography(size):
+    h, w = size
+    robot = scene(h, w, seed=3)
+    # a known robot-to-ego warp, normalized: zoom-in + shift + perspective; the same T serves both resolutions
+    T = sl3_exp(p_zoom(0.7, 0.08, -0.05, 0.05, -0.03))[None].float()
+    H_r2e = pixel_matrices(T, h, w)["robot_to_ego"][0].double().numpy()
+    ego = cv2.warpPerspective(robot, H_r2e, (w, h), flags=cv2.INTER_LINEAR)
+    aligned = Aligner.apply(ego, T)
+    # where the ego frame saw the robot scene (computed with OpenCV, independent of the project), eroded 3 px
+    seen = cv2.warpPerspective(np.full((h, w), 255, np.uint8), np.linalg.inv(H_r2e), (w, h),
+                               flags=cv2.INTER_NEAREST) > 0
+    seen = cv2.erode(seen.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    assert 0.3 < seen.mean() < 0.9
+    err = np.abs(aligned.astype(float) - robot.astype(float))[seen].mean()
+    raw = np.abs(ego.astype(float) - robot.astype(float))[seen].mean()
+    assert err < 4.0, err        # two bilinear resamplings of a sharp-edged scene
+    assert raw > 8 * err         # the unaligned frame is far off
+    assert aligned[~cv2.dilate(seen.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)].max() == 0

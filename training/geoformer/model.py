@@ -1,0 +1,203 @@
+"""GeoFormer predictors and their cascade (paper eqs. 2-3, Appendix eqs. 11 and "Optimization").
+
+Each predictor G_n: five 4x4 stride-2 convolutions (TF "SAME" padding, as the public ST-GAN code) of widths
+(32, 64, 128, 256, 512), the average-pooled six-channel input [I_ego, I_rob^warp] concatenated to the features at
+every scale, a 256-wide fully connected layer and a linear 8-dim head; ReLU everywhere but the output; no
+normalisation; weights ~ N(0, 0.02^2), biases 0. The N predictors have independent parameters.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from training.geoformer.config import GeoFormerConfig
+from training.geoformer.sl3 import sl3_exp_series
+from training.geoformer.warp import warp
+
+
+def same_size(n: int, levels: int) -> int:
+    """Spatial size after ``levels`` stride-2 SAME convolutions: ceil(n / 2) each time."""
+    for _ in range(levels):
+        n = (n + 1) // 2
+    return n
+
+
+def pad_odd(x: torch.Tensor) -> torch.Tensor:
+    """Extra bottom/right zero row/column for odd sizes: with padding=1 this is TF SAME for a 4x4 stride-2 conv."""
+    h, w = x.shape[-2:]
+    return F.pad(x, (0, w % 2, 0, h % 2)) if (h % 2 or w % 2) else x
+
+
+def downsample(x: torch.Tensor) -> torch.Tensor:
+    """ST-GAN's image pyramid step: zero-pad odd sizes, then 2x2 average pooling."""
+    return F.avg_pool2d(pad_odd(x), 2)
+
+
+def init_gaussian(module: nn.Module, std: float) -> None:
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.Linear)):
+            nn.init.normal_(m.weight, 0.0, std)
+            nn.init.zeros_(m.bias)
+
+
+class Predictor(nn.Module):
+    """One refinement predictor G_n(I_ego, I_rob^warp) -> Delta p (B, 8)."""
+
+    def __init__(self, cfg: GeoFormerConfig):
+        super().__init__()
+        self.convs = nn.ModuleList()
+        cin = 6
+        for w in cfg.widths:
+            self.convs.append(nn.Conv2d(cin, w, 4, stride=2, padding=1))
+            cin = w + 6
+        levels = len(cfg.widths)
+        self.flat_dim = cin * same_size(cfg.height, levels) * same_size(cfg.width, levels)
+        self.fc = nn.Linear(self.flat_dim, cfg.fc_dim)
+        self.head = nn.Linear(cfg.fc_dim, cfg.warp_dim)
+        init_gaussian(self, cfg.predictor_init_std)
+
+    def forward(self, ego: torch.Tensor, rob_warp: torch.Tensor) -> torch.Tensor:
+        image = torch.cat([ego, rob_warp], 1)
+        feat = image
+        for conv in self.convs:
+            feat = F.relu(conv(pad_odd(feat)))
+            image = downsample(image)
+            feat = torch.cat([feat, image], 1)
+        hidden = F.relu(self.fc(feat.flatten(1)))
+        return self.head(hidden)
+
+
+class GeoFormer(nn.Module):
+    """The cascade: p_n = p_{n-1} + G_n(I_ego, Warp(I_rob; T_{p_{n-1}})); the robot-to-ego warp T = exp(P_{p_N})."""
+
+    def __init__(self, cfg: GeoFormerConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.predictors = nn.ModuleList(Predictor(cfg) for _ in range(cfg.num_steps))
+
+    def transform(self, p: torch.Tensor) -> torch.Tensor:
+        """T_p by the paper's K_terms-term series (eq. 10)."""
+        return sl3_exp_series(p, self.cfg.exp_terms)
+
+    def forward(self, ego: torch.Tensor, rob: torch.Tensor,
+                p0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """ego, rob: (B, 3, H_img, W_img) in [0, 1]. Returns (p_N (B, 8), the residuals Delta p_n (N, B, 8))."""
+        expected = (3, self.cfg.height, self.cfg.width)
+        if tuple(ego.shape[1:]) != expected or tuple(rob.shape[1:]) != expected:
+            raise ValueError(f"GeoFormer wants (B, {expected}) images, got {tuple(ego.shape)} and {tuple(rob.shape)}")
+        p = torch.zeros(ego.shape[0], 8, dtype=ego.dtype, device=ego.device) if p0 is None else p0
+        deltas = []
+        for predictor in self.predictors:
+            dp = predictor(ego, warp(rob, self.transform(p)))
+            deltas.append(dp)
+            p = p + dp
+        return p, torch.stack(deltas)
+
+    def resize(self, img: torch.Tensor) -> torch.Tensor:
+        """Bring (B, 3, h, w) images to the model resolution (antialiased bilinear); identity if already there."""
+        size = (self.cfg.height, self.cfg.width)
+        if tuple(img.shape[-2:]) == size:
+            return img
+        return F.interpolate(img, size=size, mode="bilinear", align_corners=False, antialias=True)
+
+    @torch.no_grad()
+    def predict(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
+        """Inference (no perturbation): the normalized robot-to-ego warp T (B, 3, 3) for images of any size."""
+        p, _ = self(self.resize(ego), self.resize(rob))
+        return self.transform(p)
+
+
+class FusedCascade(nn.Module):
+    """Inference-only form of a trained ``GeoFormer`` with the same outputs (within float rounding): NHWC
+    (channels-last) convolutions, the ego half of the image pyramid built once and shared by all N predictors,
+    the FC weights permuted once to the NHWC flatten order (no layout copies before the large GEMV), and one
+    batched warp per refinement step. Optionally ``torch.compile``d (``compile=True``)."""
+
+    def __init__(self, model: GeoFormer):
+        super().__init__()
+        self.cfg = model.cfg
+        self.model = model.eval()
+        self.fc_weights = []
+        levels = len(self.cfg.widths)
+        h5, w5 = same_size(self.cfg.height, levels), same_size(self.cfg.width, levels)
+        for pred in model.predictors:
+            w = pred.fc.weight.detach()
+            cin = w.shape[1] // (h5 * w5)
+            self.fc_weights.append(w.view(-1, cin, h5, w5).permute(0, 2, 3, 1).reshape(w.shape[0], -1).contiguous())
+            pred.convs.to(memory_format=torch.channels_last)
+
+    @torch.no_grad()
+    def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
+        """Images at the model resolution (B, 3, H, W) -> p_N (B, 8), no perturbation."""
+        cl = torch.channels_last
+        ego, rob = ego.contiguous(memory_format=cl), rob.contiguous(memory_format=cl)
+        ego_pyr = [ego]
+        for _ in self.cfg.widths:
+            ego_pyr.append(downsample(ego_pyr[-1]))
+        p = torch.zeros(ego.shape[0], 8, dtype=ego.dtype, device=ego.device)
+        for pred, fc_w in zip(self.model.predictors, self.fc_weights):
+            rob_lvl = warp(rob, self.model.transform(p)).contiguous(memory_format=cl)
+            feat = torch.cat([ego, rob_lvl], 1)
+            for k, conv in enumerate(pred.convs):
+                feat = F.relu(conv(pad_odd(feat)))
+                rob_lvl = downsample(rob_lvl)
+                feat = torch.cat([feat, ego_pyr[k + 1], rob_lvl], 1)
+            flat = feat.permute(0, 2, 3, 1).reshape(feat.shape[0], -1)  # NHWC memory: a view, no copy
+            hidden = F.relu(F.linear(flat, fc_w, pred.fc.bias))
+            p = p + pred.head(hidden)
+        return p
+
+
+class Aligner:
+    """Inference on RGB uint8 arrays (H, W, 3) of any size: predicts T at the model resolution, applies eq. 5 /
+    eq. 14 (I_align = Warp(M_T * I_ego; T^-1)) at the ego frame's own resolution. Used by the service and eval."""
+
+    def __init__(self, model: GeoFormer, device: str | torch.device | None = None, fused: bool = True,
+                 references: dict[str, torch.Tensor] | None = None, meta: dict | None = None):
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.model = model.to(self.device).eval()
+        self.cfg = model.cfg
+        self.engine = FusedCascade(self.model) if fused else None
+        self.references = references or {}
+        self.meta = meta or {}
+
+    @classmethod
+    def from_checkpoint(cls, path, device: str | torch.device | None = None, fused: bool = True) -> "Aligner":
+        from training.geoformer.checkpoint import load_model  # noqa: PLC0415
+
+        model, meta, refs = load_model(path, "cpu")
+        return cls(model, device, fused, refs, meta)
+
+    def to_model_batch(self, images: list) -> torch.Tensor:
+        """RGB uint8 arrays or (3, h, w) uint8 tensors -> (B, 3, H_img, W_img) float in [0, 1] on the device."""
+        out = []
+        for img in images:
+            t = img if torch.is_tensor(img) else torch.from_numpy(img).permute(2, 0, 1)
+            out.append(self.model.resize(t[None].to(self.device, torch.float32) / 255.0))
+        return torch.cat(out)
+
+    @torch.no_grad()
+    def predict_p(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
+        return self.engine(ego, rob) if self.engine is not None else self.model(ego, rob)[0]
+
+    @torch.no_grad()
+    def homographies(self, egos: list, robots: list) -> torch.Tensor:
+        """Normalized robot-to-ego warps T (B, 3, 3) for paired lists of images (any sizes)."""
+        p = self.predict_p(self.to_model_batch(egos), self.to_model_batch(robots))
+        return self.model.transform(p)
+
+    @staticmethod
+    def apply(ego, T: torch.Tensor):
+        """Eq. 5 / eq. 14 on one RGB uint8 frame with a normalized T (1, 3, 3) -> aligned RGB uint8, same size."""
+        from training.geoformer.warp import align_ego  # noqa: PLC0415
+
+        t = torch.from_numpy(ego).permute(2, 0, 1)[None].to(T.device, torch.float32)
+        out = align_ego(t, T.to(torch.float32))[0].permute(1, 2, 0)
+        return out.round().clamp(0, 255).to(torch.uint8).cpu().numpy()
+
+    def align(self, ego, robot):
+        """-> (aligned ego RGB uint8 at the ego's resolution, T (1, 3, 3))."""
+        T = self.homographies([ego], [robot])
+        return self.apply(ego, T), T

@@ -1,0 +1,37 @@
+"""The homography parameterisation of paper eq. 1 (= Appendix eqs. 9-10): p in R^8 -> traceless P -> T = exp(P).
+
+``T`` acts on homogeneous *normalized* image coordinates ([-1, 1], corner-aligned, as kornia's
+``normalize_homography``); see ``warp`` for the pixel conversion.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def sl3_generator(p: torch.Tensor) -> torch.Tensor:
+    """Paper eq. 1 / eq. 9: P_p = [[p3, p2, p1], [p6, -p3-p7, p5], [p4, p8, p7]] (zero trace). p: (..., 8)."""
+    if p.shape[-1] != 8:
+        raise ValueError(f"p must have 8 components in its last axis, got shape {tuple(p.shape)}")
+    p1, p2, p3, p4, p5, p6, p7, p8 = p.unbind(-1)
+    rows = [torch.stack([p3, p2, p1], -1),
+            torch.stack([p6, -p3 - p7, p5], -1),
+            torch.stack([p4, p8, p7], -1)]
+    return torch.stack(rows, -2)
+
+
+def sl3_exp_series(p: torch.Tensor, terms: int = 20) -> torch.Tensor:
+    """Paper eq. 10: T_p = exp(P_p) ~ sum_{k=0}^{K_terms-1} P_p^k / k!  (K_terms = 20 in the paper). p: (..., 8)."""
+    P = sl3_generator(p)
+    eye = torch.eye(3, dtype=P.dtype, device=P.device).expand_as(P)
+    T = eye.clone()
+    term = eye
+    for k in range(1, terms):
+        term = term @ P / k
+        T = T + term
+    return T
+
+
+def sl3_exp(p: torch.Tensor) -> torch.Tensor:
+    """Paper eq. 1: T_p = exp(P_p) with the exact matrix exponential (``torch.linalg.matrix_exp``)."""
+    return torch.linalg.matrix_exp(sl3_generator(p))

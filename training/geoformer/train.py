@@ -1,0 +1,241 @@
+"""GeoFormer training, top to bottom: data (task pools, get_batch), the history buffer, one training step
+(WGAN-GP critic updates behind the score-margin gate, then the predictor update), eval, checkpoint, main.
+
+    python -m training.geoformer.train --data DIR --out runs/geo [--config paper] [--iterations N] [--resume CKPT]
+    python -m training.geoformer.train --synthetic --config tiny --out /tmp/geo      # self-contained demo
+
+DIR holds one folder per task with ``ego/`` and ``robot/`` image files (PNG/JPEG). Training is unpaired: every ego
+image is paired with a random robot image of the same task's pool (Appendix "Alignment process").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from training.geoformer import checkpoint as ckpt
+from training.geoformer.config import GeoFormerConfig, config_names, get_config
+from training.geoformer.critic import Critic
+from training.geoformer.losses import (adversarial_loss, coverage_loss, critic_loss, displacement_loss,
+                                       generator_loss, gradient_penalty, score_margin_gate)
+from training.geoformer.model import GeoFormer
+from training.geoformer.warp import composite, warp_with_mask
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+# ----------------------------------------------------------------------------------------------------- data
+@dataclass
+class TaskPool:
+    ego: torch.Tensor    # (n, 3, H, W) uint8
+    robot: torch.Tensor  # (m, 3, H, W) uint8
+
+
+def to_chw_uint8(rgb: np.ndarray, height: int, width: int) -> torch.Tensor:
+    """RGB uint8 (h, w, 3) -> (3, height, width) uint8, resized with area interpolation when needed."""
+    if rgb.shape[:2] != (height, width):
+        rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).contiguous()
+
+
+def load_pools(root: str | Path, cfg: GeoFormerConfig) -> dict[str, TaskPool]:
+    pools = {}
+    for task_dir in sorted(p for p in Path(root).iterdir() if p.is_dir()):
+        views = {}
+        for view in ("ego", "robot"):
+            files = sorted(f for f in (task_dir / view).glob("*") if f.suffix.lower() in IMAGE_SUFFIXES)
+            imgs = [cv2.imread(str(f), cv2.IMREAD_COLOR) for f in files]
+            imgs = [to_chw_uint8(cv2.cvtColor(i, cv2.COLOR_BGR2RGB), cfg.height, cfg.width) for i in imgs
+                    if i is not None]
+            views[view] = torch.stack(imgs) if imgs else None
+        if views["ego"] is not None and views["robot"] is not None:
+            pools[task_dir.name] = TaskPool(views["ego"], views["robot"])
+    if not pools:
+        raise ValueError(f"{root}: no task folder with both ego/ and robot/ images")
+    return pools
+
+
+def get_batch(pools: dict[str, TaskPool], batch_size: int, gen: torch.Generator,
+              device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """B ego images drawn uniformly over all tasks' ego frames, each with a random robot image of its own task."""
+    tasks = list(pools)
+    sizes = torch.tensor([len(pools[t].ego) for t in tasks])
+    flat = torch.randint(int(sizes.sum()), (batch_size,), generator=gen)
+    bounds = sizes.cumsum(0)
+    ego, rob = [], []
+    for i in flat.tolist():
+        t = int(torch.searchsorted(bounds, i, right=True))
+        pool = pools[tasks[t]]
+        ego.append(pool.ego[i - int(bounds[t] - sizes[t])])
+        rob.append(pool.robot[int(torch.randint(len(pool.robot), (1,), generator=gen))])
+    to = lambda xs: torch.stack(xs).to(device, torch.float32) / 255.0  # noqa: E731
+    return to(ego), to(rob)
+
+
+class History:
+    """Ring buffer of recent composites I_rob+ego for the critic (Appendix "Loss design")."""
+
+    def __init__(self, capacity: int):
+        self.capacity, self.buf, self.filled, self.ptr = capacity, None, 0, 0
+
+    def push(self, x: torch.Tensor) -> None:
+        if self.buf is None:
+            self.buf = torch.empty(self.capacity, *x.shape[1:], dtype=x.dtype, device=x.device)
+        for img in x.detach():
+            self.buf[self.ptr] = img
+            self.ptr = (self.ptr + 1) % self.capacity
+            self.filled = min(self.filled + 1, self.capacity)
+
+    def sample(self, n: int, gen: torch.Generator) -> torch.Tensor:
+        idx = torch.randint(self.filled, (n,), generator=gen)
+        return self.buf[idx.to(self.buf.device)]
+
+
+# ----------------------------------------------------------------------------------------------------- step
+class Trainer:
+    def __init__(self, cfg: GeoFormerConfig, pools: dict[str, TaskPool], device: str | torch.device = "cpu"):
+        if cfg.predictor_updates != 1:
+            raise ValueError("predictor_updates: only 1 predictor update per iteration is implemented")
+        self.cfg, self.pools, self.device = cfg, pools, torch.device(device)
+        torch.manual_seed(cfg.seed)  # network initialisation
+        self.model = GeoFormer(cfg).to(self.device)
+        self.critic = Critic(cfg).to(self.device)
+        self.opt_g = torch.optim.Adam(self.model.parameters(), lr=cfg.lr_predictor, betas=cfg.adam_betas)
+        self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, betas=cfg.adam_betas)
+        self.gen = torch.Generator().manual_seed(cfg.seed)  # every sampling draw (CPU: same on any device)
+        self.history = History(cfg.history_size)
+        self.step_count = 0
+
+    def randn(self, *shape: int) -> torch.Tensor:
+        return torch.randn(*shape, generator=self.gen).to(self.device)
+
+    def forward(self, ego: torch.Tensor, rob: torch.Tensor, perturb: bool = True):
+        p0 = self.cfg.perturb_std * self.randn(ego.shape[0], 8) if perturb else None
+        p, deltas = self.model(ego, rob, p0)
+        rob_warp, mask = warp_with_mask(rob, self.model.transform(p))
+        return composite(rob_warp, mask, ego), mask, deltas
+
+    def step(self) -> dict[str, float]:
+        cfg = self.cfg
+        ego, rob = get_batch(self.pools, cfg.batch_size, self.gen, self.device)
+        comp, mask, deltas = self.forward(ego, rob)
+        self.history.push(comp)
+        # critic: up to max_critic_updates WGAN-GP updates on history composites, gated by the score margin
+        critic_updates, gap = 0, float("nan")
+        for _ in range(cfg.max_critic_updates):
+            fake = self.history.sample(ego.shape[0], self.gen)
+            s_real, s_fake = self.critic.score(ego), self.critic.score(fake)
+            gap = float((s_real.mean() - s_fake.mean()).item())
+            if score_margin_gate(s_real, s_fake, cfg.critic_margin):
+                break
+            alpha = torch.rand(ego.shape[0], generator=self.gen).to(self.device)
+            penalty = gradient_penalty(self.critic, ego, fake, alpha)
+            loss_c = critic_loss(s_real, s_fake, penalty, cfg.lambda_grad)
+            self.opt_c.zero_grad(set_to_none=True)
+            loss_c.backward()
+            self.opt_c.step()
+            critic_updates += 1
+        # predictor: L_G = L_adv + lambda_disp L_disp + lambda_cov L_cov, gradient norm clipped
+        self.critic.requires_grad_(False)
+        l_adv = adversarial_loss(self.critic.score(comp))
+        self.critic.requires_grad_(True)
+        l_disp = displacement_loss(deltas)
+        l_cov = coverage_loss(mask, cfg.coverage_min, cfg.coverage_max)
+        loss_g = generator_loss(l_adv, l_disp, l_cov, cfg.lambda_disp, cfg.lambda_cov)
+        self.opt_g.zero_grad(set_to_none=True)
+        loss_g.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+        self.opt_g.step()
+        self.step_count += 1
+        return {"step": self.step_count, "loss_g": loss_g.item(), "l_adv": l_adv.item(), "l_disp": l_disp.item(),
+                "l_cov": l_cov.item(), "coverage": mask.mean().item(), "critic_gap": gap,
+                "critic_updates": critic_updates, "grad_norm": float(grad_norm)}
+
+    # ------------------------------------------------------------------------------------------------- eval
+    @torch.no_grad()
+    def evaluate(self, ego: torch.Tensor, rob: torch.Tensor) -> dict[str, float]:
+        """Held-out batch, inference mode (no perturbation): critic gap real - composite, mean coverage."""
+        comp, mask, deltas = self.forward(ego, rob, perturb=False)
+        gap = self.critic.score(ego).mean() - self.critic.score(comp).mean()
+        return {"eval_gap": gap.item(), "eval_coverage": mask.mean().item(),
+                "eval_disp": displacement_loss(deltas).item()}
+
+    # ------------------------------------------------------------------------------------------- checkpoint
+    def save(self, path: str | Path) -> None:
+        hist = self.history.buf[:self.history.filled] if self.history.buf is not None else torch.zeros(0)
+        ckpt.save_training(path, self.cfg, self.step_count, self.model, self.critic, self.opt_g, self.opt_c,
+                           hist, self.gen, extra={"history_ptr": self.history.ptr})
+
+    def load(self, path: str | Path) -> None:
+        state = ckpt.load_training(path)
+        if state["cfg"] != self.cfg:
+            raise ValueError(f"{path}: checkpoint config differs from this trainer's config")
+        self.model.load_state_dict(state["model"])
+        self.critic.load_state_dict(state["critic"])
+        self.opt_g.load_state_dict(state["opt_g"])
+        self.opt_c.load_state_dict(state["opt_c"])
+        self.gen.set_state(state["rng"])
+        self.step_count = state["step"]
+        hist = state["history"]
+        self.history = History(self.cfg.history_size)
+        if hist.ndim == 4 and len(hist):
+            self.history.push(hist.to(self.device))
+            self.history.ptr = int(state["meta"].get("history_ptr", self.history.ptr))
+
+
+def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print) -> dict[str, float]:
+    cfg, t0, last = trainer.cfg, time.perf_counter(), {}
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "log.jsonl", "a") as logf:
+        while trainer.step_count < iterations:
+            last = trainer.step()
+            if trainer.step_count % cfg.eval_every == 0 or trainer.step_count == iterations:
+                last |= trainer.evaluate(*eval_batch)
+            logf.write(json.dumps(last) + "\n")
+            if trainer.step_count % cfg.log_every == 0 or trainer.step_count == iterations:
+                rate = trainer.step_count / max(time.perf_counter() - t0, 1e-9)
+                log(f"[{trainer.step_count}/{iterations}] loss_g={last['loss_g']:.4f} gap={last['critic_gap']:.3f}"
+                    f" cov={last['coverage']:.3f} critic_updates={last['critic_updates']} ({rate:.2f} it/s)")
+            if trainer.step_count % cfg.checkpoint_every == 0 or trainer.step_count == iterations:
+                trainer.save(out / "train_state.safetensors")
+                ckpt.save_model(out / "geoformer.safetensors", trainer.model, meta={"step": trainer.step_count},
+                                references={t: p.robot[0] for t, p in trainer.pools.items()})
+    return last
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default="paper", help=f"one of {config_names()}")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", help="folder of <task>/{ego,robot}/ images")
+    src.add_argument("--synthetic", action="store_true", help="synthetic task pools with known homographies")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--iterations", type=int)
+    ap.add_argument("--resume", help="training checkpoint to continue from")
+    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    args = ap.parse_args(argv)
+    cfg = get_config(args.config)
+    if args.synthetic:
+        from training.geoformer.evaluate import synthetic_pools
+        pools = synthetic_pools(cfg, seed=cfg.seed)
+    else:
+        pools = load_pools(args.data, cfg)
+    trainer = Trainer(cfg, pools, args.device)
+    if args.resume:
+        trainer.load(args.resume)
+    eval_batch = get_batch(pools, cfg.batch_size, torch.Generator().manual_seed(12345), trainer.device)
+    last = train(trainer, args.iterations or cfg.iterations, Path(args.out), eval_batch)
+    print(json.dumps(last))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

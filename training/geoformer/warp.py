@@ -1,0 +1,68 @@
+"""Differentiable homography warps with kornia: Warp(I; T), the valid-support mask, the composite (paper eq. 4,
+Appendix eq. 13) and the inverse alignment of ego frames (paper eq. 4b / Appendix eq. 15).
+
+Convention (ST-GAN's): ``Warp(I; T)`` samples ``I`` at ``T x`` for every output position ``x``, with ``x`` in
+normalized, corner-aligned coordinates ([-1, 1], pixel centres of the first/last column at -1/+1; kornia's
+``normalize_homography`` with ``align_corners=True``). So the learned robot-to-ego warp ``T`` maps ego coordinates
+to robot coordinates. Because ``T`` is normalized it applies unchanged at any resolution (coordinate scaling);
+``pixel_matrices`` gives the equivalent pixel homographies in OpenCV's ``warpPerspective`` (forward) convention.
+"""
+
+from __future__ import annotations
+
+import torch
+from kornia.geometry.conversions import denormalize_homography
+from kornia.geometry.transform import homography_warp
+
+
+def warp(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
+    """Warp(I; T): bilinear sampling of ``img`` (B, C, H, W) at ``T x``; outside the support is zero-padded."""
+    if img.ndim != 4 or T.shape != (img.shape[0], 3, 3):
+        raise ValueError(f"warp wants img (B,C,H,W) and T (B,3,3), got {tuple(img.shape)} and {tuple(T.shape)}")
+    dsize = tuple(img.shape[-2:]) if dsize is None else tuple(dsize)
+    return homography_warp(img, T, dsize, mode="bilinear", padding_mode="zeros", align_corners=True,
+                           normalized_coordinates=True)
+
+
+def warp_with_mask(img: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Appendix eq. 12: (Warp(I; T), M_T = clip(Warp(1; T), 0, 1)), sampled in one batched call (C+1 channels)."""
+    ones = torch.ones_like(img[:, :1])
+    out = warp(torch.cat([img, ones], 1), T)
+    return out[:, :-1], out[:, -1:].clamp(0.0, 1.0)
+
+
+def support_mask(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """M_T = clip(Warp(1; T), 0, 1) at ``size`` = (h, w): (B, 1, h, w), 1 where ``T x`` lies inside the source."""
+    ones = torch.ones(T.shape[0], 1, *size, dtype=T.dtype, device=T.device)
+    return warp(ones, T).clamp(0.0, 1.0)
+
+
+def composite(rob_warp: torch.Tensor, mask: torch.Tensor, ego: torch.Tensor) -> torch.Tensor:
+    """Paper eq. 4: I_rob+ego = M_T * I_rob^warp + (1 - M_T) * I_ego."""
+    return mask * rob_warp + (1.0 - mask) * ego
+
+
+def align_ego(ego: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
+    """Paper eq. 4b / Appendix eq. 15: I_ego^align = Warp(M_T * I_ego; T^-1), at the resolution of ``ego``.
+
+    ``T`` is the normalized robot-to-ego warp (B, 3, 3), predicted at any (fixed) model resolution.
+    """
+    mask = support_mask(T, tuple(ego.shape[-2:]))
+    return warp(mask * ego, torch.linalg.inv(T))
+
+
+def pixel_matrices(T: torch.Tensor, height: int, width: int) -> dict[str, torch.Tensor]:
+    """The two pixel-coordinate homographies for an image of ``height`` x ``width``, OpenCV forward convention.
+
+    ``robot_to_ego``: ``cv2.warpPerspective(robot, H, (w, h))`` reproduces Warp(I_rob; T).
+    ``ego_to_robot``: ``cv2.warpPerspective(ego, H, (w, h))`` reproduces Warp(I_ego; T^-1) (eq. 15 without mask).
+    """
+    sample_pix = denormalize_homography(T, (height, width), (height, width))  # output pixel -> source pixel
+    return {"robot_to_ego": torch.linalg.inv(sample_pix), "ego_to_robot": sample_pix}
+
+
+def normalized_from_pixel(H_ego_to_robot: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Inverse of ``pixel_matrices``: the normalized T for a pixel ego->robot forward homography (B, 3, 3)."""
+    from kornia.geometry.conversions import normalize_homography
+
+    return normalize_homography(H_ego_to_robot, (height, width), (height, width))
