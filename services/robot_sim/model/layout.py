@@ -8,6 +8,7 @@ TABLE_CENTER_XY = (0.30, 0.0)
 TABLE_HALF = (0.42, 0.6, 0.02)
 TOP_CAMERA = {"eye": (0.08, 0.0, 0.95), "target": (0.36, 0.0, 0.0)}
 # Wrist camera in the hand frame: behind the back of the hand, looking along the fingers.
-WRIST_CAMERA = {"eye": (-0.085, 0.0, 0.03), "target": (0.15, 0.0, 0.22), "up": (-1.0, 0.0, 0.0)}
+# behind and below the palm, looking past the fingers: the palm fills less of the view, the workspace shows
+WRIST_CAMERA = {"eye": (-0.10, 0.0, -0.02), "target": (0.10, 0.0, 0.30), "up": (-1.0, 0.0, 0.0)}
 HEAD_HOME = {"eye": (-0.12, 0.0, 0.72), "target": (0.38, 0.0, 0.0)}  # where a person's head would be
 EGO_FOVY_DEG = 60.0  # head-mounted cameras are wider than the D435 colour camera
