@@ -13,5 +13,5 @@ One process serves one Policy (``policy.Policy``: ``infer(Observation) -> Action
 
 Modules: ``policy`` (Policy protocol, LocalModelPolicy), ``client`` (HttpPolicy, a remote Policy), ``host``
 (PolicyHost: current policy, hot swap, metrics), ``settings`` (``EW2D_INFER_*``), ``app`` / ``zenoh_node`` (thin
-adapters), ``metrics``, ``__main__``. The model lives in ``training.policy``.
+adapters), ``__main__``. The model lives in ``training.policy``.
 """

@@ -1,5 +1,5 @@
 """PolicyHost: the one object every transport calls. It holds the current Policy (swappable at run time without
-a restart), times each inference and records the metrics. It imports no transport."""
+a restart), times each inference and records the Prometheus metrics. It imports no transport."""
 
 from __future__ import annotations
 
@@ -8,11 +8,39 @@ import threading
 import time
 from typing import Any, Callable
 
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
 from shared.messages import ActionChunk, Observation
-from services.inference.metrics import Metrics
 from services.inference.policy import ObservationError, Policy
 
 log = logging.getLogger("ew2d.inference")
+BUCKETS = (0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1.0, 2.5)
+
+
+class Metrics:
+    """Prometheus metrics of one service instance (its own registry, so tests can run several)."""
+
+    def __init__(self) -> None:
+        self.registry = r = CollectorRegistry()
+        self.infer = Histogram("ew2d_inference_infer_seconds", "model time per chunk (policy.infer)",
+                               ["transport"], buckets=BUCKETS, registry=r)
+        self.request = Histogram("ew2d_inference_request_seconds",
+                                 "server-side end-to-end: payload received -> chunk encoded and sent",
+                                 ["transport"], buckets=BUCKETS, registry=r)
+        self.obs_to_chunk = Histogram("ew2d_inference_obs_to_chunk_seconds",
+                                      "observation header stamp (sender clock) -> chunk sent",
+                                      ["transport"], buckets=BUCKETS, registry=r)
+        self.requests = Counter("ew2d_inference_requests", "requests by outcome (ok, bad_input, error)",
+                                ["transport", "outcome"], registry=r)
+        self.skipped = Counter("ew2d_inference_zenoh_skipped", "zenoh observations skipped (cadence, mode, age)",
+                               ["reason"], registry=r)
+        self.swaps = Counter("ew2d_inference_checkpoint_swaps", "checkpoint swaps without restart", registry=r)
+        self.robots = Gauge("ew2d_inference_zenoh_robots", "robots seen on the bus", registry=r)
+        self.zenoh_rejected = Gauge("ew2d_inference_zenoh_rejected", "zenoh payloads dropped by the decoder "
+                                    "(malformed, wrong schema, NaN, wrong shapes)", registry=r)
+
+    def render(self) -> bytes:
+        return generate_latest(self.registry)
 
 
 class PolicyHost:

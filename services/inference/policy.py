@@ -23,7 +23,7 @@ from shared.action_layout import ACTION_DIM, CONTROL_DT, LOWER, NAMES, UPPER
 from shared.errors import DecodeError
 from shared.messages import ActionChunk, Observation
 from training.policy import PolicyModel, get_config, load_checkpoint
-from training.policy.preprocess import resize_image
+from training.policy.encoders import resize_image
 
 
 def _inner_f32(limit: np.ndarray, toward: float) -> np.ndarray:

@@ -45,6 +45,7 @@ class ZenohNode:
         self._robots_lock = threading.Lock()
         self._stop = threading.Event()
         self.latest = LatestSubscriber(session, keys.robot_obs("*"), Observation)
+        host.metrics.zenoh_rejected.set_function(lambda: self.latest.stats.rejected)
         self._threads = [threading.Thread(target=self._loop, name=f"infer-zenoh-{i}", daemon=True)
                          for i in range(settings.workers)]
         for t in self._threads:

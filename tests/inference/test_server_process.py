@@ -145,6 +145,8 @@ def test_zenoh_serves_several_robots_and_survives_bad_messages(stack):
     text = httpx.get(stack["url"] + "/metrics").text
     assert 'ew2d_inference_requests_total{outcome="bad_input",transport="zenoh"}' in text
     assert 'ew2d_inference_obs_to_chunk_seconds_count{transport="zenoh"}' in text
+    rejected = [ln for ln in text.splitlines() if ln.startswith("ew2d_inference_zenoh_rejected ")]
+    assert rejected and float(rejected[0].split()[1]) >= 1  # the garbage payloads, dropped and counted
     assert ("inference", "inf-test") in alive_services(session, keys, timeout=2.0)
 
 

@@ -8,7 +8,7 @@ from pydantic import ValidationError
 
 from services.inference.__main__ import build_settings
 from services.inference.settings import InferenceSettings
-from training.policy.preprocess import resize_image
+from training.policy.encoders import resize_image
 
 
 def test_env_then_flags(monkeypatch):

@@ -11,6 +11,8 @@ import math
 import re
 import zlib
 
+import cv2
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -28,6 +30,21 @@ def hash_tokens(text: str, buckets: int, max_tokens: int) -> list[int]:
     if not grams:
         grams = [EMPTY_TOKEN]
     return [zlib.crc32(g.encode()) % buckets for g in grams[:max_tokens]]
+
+
+def resize_image(img: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """Host-side resize shared by serving and training: RGB uint8 (H, W, 3) -> (hw[0], hw[1], 3) uint8, OpenCV area
+    interpolation when shrinking; a no-op (no copy) when the size already matches.
+
+    The inference server applies it before the model; a training data loader should too, so both feed the network
+    identical pixels. ``ImageEncoder.preprocess`` still resizes any other size it is given (torch bilinear with
+    antialiasing, e.g. on GPU), which is slower on CPU and numerically slightly different.
+    """
+    h, w = int(hw[0]), int(hw[1])
+    if img.shape[0] == h and img.shape[1] == w:
+        return img
+    shrink = img.shape[0] >= h and img.shape[1] >= w
+    return cv2.resize(np.ascontiguousarray(img), (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
 
 
 class InstructionEncoder(nn.Module):
