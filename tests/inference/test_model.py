@@ -172,3 +172,12 @@ def test_runs_on_cuda():
     m = model().cuda()
     a = m.sample(batch(1), generator=torch.Generator("cuda").manual_seed(0))
     assert a.device.type == "cuda" and a.shape == (1, 50, 24)
+
+
+def test_gpu_config_builds_and_samples_on_this_device():
+    cfg = get_config("gpu-base")
+    m = model(cfg=cfg).to("cuda" if torch.cuda.is_available() else "cpu")
+    assert m.num_parameters() > 10 * PolicyModel(get_config("cpu-small")).num_parameters()
+    with torch.inference_mode():
+        a = m.sample(batch(1, hw=(240, 320)), num_steps=1, generator=torch.Generator(m.device).manual_seed(0))
+    assert a.shape == (1, 50, 24) and torch.isfinite(a).all()
