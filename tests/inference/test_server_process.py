@@ -199,3 +199,12 @@ def test_zenoh_only_server_loads_a_checkpoint_every_k_cadence_and_stops_on_sigte
     assert rc == 0
     time.sleep(0.5)
     assert ("inference", "inf-z") not in alive_services(session, keys, 1.0)
+
+
+def test_full_server_stops_cleanly_on_sigterm(stack):  # keep last: it stops the module's server
+    server = stack["server"]
+    assert ("inference", "inf-test") in alive_services(stack["session"], Keys(), timeout=2.0)
+    server.send_signal(signal.SIGTERM)
+    assert server.wait(15) == 0
+    time.sleep(0.5)
+    assert ("inference", "inf-test") not in alive_services(stack["session"], Keys(), timeout=1.0)
