@@ -1,0 +1,162 @@
+"""HTTP adapter (FastAPI) over an ``AlignmentEngine``. Thin: read the form, call the engine, encode.
+
+    POST /v1/homography        multipart: image, [robot_image], [task], [model] -> both 3x3 pixel homographies,
+                               the normalized T, coverage, model id, latency
+    POST /v1/homography/batch  multipart: images (1..max_batch), [robot_images: one shared or one per image],
+                               [task], [model] -> {"results": [...]} in one batched forward pass
+    POST /v1/align             multipart: image, [robot_image], [task], [model], [format png|jpeg] -> the aligned
+                               image (eq. 5 / eq. 14: Warp(M_T * I_ego; T^-1)) at the input's resolution
+    GET  /v1/models            the loaded models
+    GET  /healthz, /metrics    liveness, Prometheus text (no auth)
+
+Every error is a 4xx/5xx JSON ``{"detail": "field: problem"}``. With ``api_key`` set, /v1/* needs
+``Authorization: Bearer <key>`` (or ``Api-Key <key>``).
+"""
+
+from __future__ import annotations
+
+import hmac
+import time
+
+from fastapi import Depends, FastAPI, File, Form, HTTPException, Request, Response, UploadFile
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+from services.alignment.engine import AlignmentEngine, RequestError
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over ``limit`` bytes gets 413 before the app sees it (chunked too)."""
+
+    def __init__(self, app, limit: int):
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            return await self._reject(scope, send, int(declared))
+        messages, size = [], 0
+        while True:
+            msg = await receive()
+            messages.append(msg)
+            size += len(msg.get("body", b""))
+            if size > self.limit:
+                return await self._reject(scope, send, size)
+            if msg["type"] != "http.request" or not msg.get("more_body"):
+                break
+
+        async def replay():
+            return messages.pop(0) if messages else await receive()
+
+        return await self.app(scope, replay, send)
+
+    async def _reject(self, scope, send, size: int):
+        resp = JSONResponse({"detail": f"body: {size} bytes exceed the {self.limit}-byte limit"}, status_code=413)
+        await resp(scope, None, send)
+
+
+def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_bytes: int = 32 << 20,
+               jpeg_quality: int = 90) -> FastAPI:
+    app = FastAPI(title="EgoWild2Dex alignment (GeoFormer)", version="1")
+    registry = CollectorRegistry()
+    requests = Counter("ew2d_align_requests", "HTTP requests", ["route", "status"], registry=registry)
+    infer = Histogram("ew2d_align_inference_seconds", "GeoFormer inference time", ["route"], registry=registry,
+                      buckets=(.005, .01, .02, .035, .05, .075, .1, .2, .5, 1, 2, 5))
+    Gauge("ew2d_align_models_loaded", "loaded models", registry=registry).set_function(lambda: len(engine.models))
+
+    @app.middleware("http")
+    async def count(request: Request, call_next):
+        response = await call_next(request)
+        route = request.scope.get("route")
+        requests.labels(getattr(route, "path", "unmatched"), str(response.status_code)).inc()
+        return response
+
+    @app.exception_handler(RequestError)
+    async def request_error(_: Request, e: RequestError):
+        return JSONResponse({"detail": str(e)}, status_code=e.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, e: RequestValidationError):
+        ctype = request.headers.get("content-type", "")
+        if request.method == "POST" and not ctype.startswith("multipart/form-data"):
+            return JSONResponse({"detail": f"content-type: expected multipart/form-data, got {ctype or 'none'!r}"},
+                                status_code=415)
+        err = e.errors()[0]
+        loc = [str(x) for x in err.get("loc", []) if x not in ("body", "query")]
+        return JSONResponse({"detail": f"{'.'.join(loc) or 'request'}: {err.get('msg', 'invalid')}"}, 422)
+
+    def auth(request: Request) -> None:
+        if not api_key:
+            return
+        scheme, _, token = request.headers.get("authorization", "").partition(" ")
+        if scheme.lower() not in ("bearer", "api-key") or not hmac.compare_digest(token.strip(), api_key):
+            raise HTTPException(401, detail="authorization: missing or wrong key (Authorization: Bearer <key>)")
+
+    def read(upload: UploadFile | None, name: str):
+        if upload is None:
+            return None
+        return engine.decode(upload.file.read(), name, upload.content_type)
+
+    @app.get("/healthz")
+    def healthz() -> dict:
+        return {"status": "ok", "models": sorted(engine.models), "device": str(engine.device)}
+
+    @app.get("/metrics")
+    def metrics() -> Response:
+        return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
+
+    @app.get("/v1/models", dependencies=[Depends(auth)])
+    def models() -> dict:
+        return {"models": [s.describe() for s in engine.models.values()],
+                "default": next(iter(engine.models), None)}
+
+    @app.post("/v1/homography", dependencies=[Depends(auth)])
+    def homography(image: UploadFile = File(...), robot_image: UploadFile | None = File(None),
+                   task: str | None = Form(None), model: str | None = Form(None)) -> dict:
+        served = engine.get(model)
+        ego = read(image, "image")
+        robot, source = engine.robot_view(served, read(robot_image, "robot_image"), task)
+        T, ms = engine.homographies(served, [ego], [robot])
+        infer.labels("/v1/homography").observe(ms / 1e3)
+        return engine.describe(served, T[0], ego, source, ms) | {"task": task}
+
+    @app.post("/v1/homography/batch", dependencies=[Depends(auth)])
+    def homography_batch(images: list[UploadFile] = File(...), robot_images: list[UploadFile] | None = File(None),
+                         task: str | None = Form(None), model: str | None = Form(None)) -> dict:
+        served = engine.get(model)
+        if len(images) > engine.max_batch:
+            raise RequestError(413, "images", f"{len(images)} images exceed the batch limit {engine.max_batch}")
+        egos = [read(f, f"images[{i}]") for i, f in enumerate(images)]
+        robots_in = [read(f, f"robot_images[{i}]") for i, f in enumerate(robot_images or [])]
+        if len(robots_in) not in (0, 1, len(egos)):
+            raise RequestError(422, "robot_images", f"send none, one shared, or {len(egos)}; got {len(robots_in)}")
+        picked = [engine.robot_view(served, robots_in[i] if len(robots_in) == len(egos) else
+                                    (robots_in[0] if robots_in else None), task) for i in range(len(egos))]
+        t0 = time.perf_counter()
+        T, ms = engine.homographies(served, egos, [r for r, _ in picked])
+        infer.labels("/v1/homography/batch").observe(time.perf_counter() - t0)
+        results = [engine.describe(served, T[i], egos[i], picked[i][1], ms / len(egos)) | {"task": task}
+                   for i in range(len(egos))]
+        return {"model_id": served.model_id, "batch_latency_ms": ms, "results": results}
+
+    @app.post("/v1/align", dependencies=[Depends(auth)])
+    def align(image: UploadFile = File(...), robot_image: UploadFile | None = File(None),
+              task: str | None = Form(None), model: str | None = Form(None),
+              format: str = Form("png")) -> Response:  # noqa: A002
+        fmt = format.lower()
+        if fmt not in ("png", "jpeg", "jpg"):
+            raise RequestError(422, "format", f"must be 'png' or 'jpeg', got {format!r}")
+        served = engine.get(model)
+        ego = read(image, "image")
+        robot, source = engine.robot_view(served, read(robot_image, "robot_image"), task)
+        body, ms, coverage = engine.align(served, ego, robot, "png" if fmt == "png" else "jpeg", jpeg_quality)
+        infer.labels("/v1/align").observe(ms / 1e3)
+        return Response(body, media_type="image/png" if fmt == "png" else "image/jpeg",
+                        headers={"X-Model-Id": served.model_id, "X-Latency-Ms": f"{ms:.3f}",
+                                 "X-Coverage": f"{coverage:.4f}", "X-Robot-View": source})
+
+    app.add_middleware(BodyLimit, limit=max_body_bytes)
+    return app
