@@ -160,10 +160,12 @@ def main() -> None:
                 r = http.post("/v1/act", content=body, headers=mp)
                 codec.decode(r.content, ActionChunk)
                 dt = time.perf_counter() - t0
-                paired[fmt].append(dt - float(r.headers["x-infer-ms"]) / 1e3)  # same call: trip - server model
+                server_model[fmt].append(float(r.headers["x-infer-ms"]) / 1e3)
+                paired[fmt].append(dt - server_model[fmt][-1])  # same call: round trip - server model time
                 return dt
 
             paired: dict[str, list[float]] = {"raw": [], "jpeg": []}
+            server_model: dict[str, list[float]] = {"raw": [], "jpeg": []}
             kinds = {"direct": direct, "http_raw": lambda: http_post("raw"), "http_jpeg": lambda: http_post("jpeg"),
                      "zenoh_jpeg": lambda: zj.round_trip(obs("bench_jpeg")),
                      "zenoh_raw": lambda: zr.round_trip(obs("bench_raw"))}
@@ -175,6 +177,7 @@ def main() -> None:
                         times[k].append(dt)
                     elif k.startswith("http"):
                         paired[k[5:]].pop()
+                        server_model[k[5:]].pop()
             server_metrics = http.get("/metrics").text
             zj.close()
             zr.close()
@@ -201,6 +204,9 @@ def main() -> None:
               f"= {p50 / base * 100:.1f}% of direct p50")
         out[f"http_{fmt}_paired_overhead_p50_ms"] = round(p50, 3)
         out[f"http_{fmt}_paired_overhead_ratio"] = round(p50 / base, 4)
+        sm = pct(server_model[fmt], 50)
+        print(f"http_{fmt}: model time inside the server process p50 {sm:.2f} ms (direct here: {base:.2f} ms)")
+        out[f"http_{fmt}_server_model_p50_ms"] = round(sm, 3)
     # the server's own view (means): model time vs payload-in -> chunk-out inside the server process
     sums = {}
     for line in server_metrics.splitlines():

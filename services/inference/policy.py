@@ -92,7 +92,7 @@ def observation_batch(obs: Observation, cameras: tuple[str, ...], input_hw: tupl
     """One Observation -> the model's batch dict (B = 1), on CPU; the model moves it to its device.
 
     The cameras are decoded (JPEG/PNG, if they came compressed) and resized to the model's input size in parallel
-    threads (OpenCV releases the GIL): ``training.policy.preprocess.resize_image``, as training should do too.
+    threads (OpenCV releases the GIL) with ``training.policy.encoders.resize_image``, as training should do too.
     """
 
     def prepare(c: str) -> torch.Tensor:
@@ -158,7 +158,7 @@ class LocalModelPolicy:
         return np.clip(out, LOWER32, UPPER32) if self.clip_actions else out
 
     def infer(self, obs: Observation) -> ActionChunk:
-        return ActionChunk.create(source=self.metadata["policy_id"], robot_id=obs.robot_id, obs_seq=obs.header.seq,
+        return ActionChunk.create(source=self.metadata["policy_id"][:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
                                   obs_stamp_ns=obs.header.stamp_ns, actions=self.actions(obs), dt=CONTROL_DT,
                                   policy_id=self.metadata["policy_id"][:256])
 
