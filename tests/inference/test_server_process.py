@@ -3,7 +3,6 @@ openpi_client.WebsocketClientPolicy unmodified. The three transports answer the 
 
 from __future__ import annotations
 
-import os
 import signal
 import threading
 import time
@@ -32,14 +31,16 @@ def stack(tmp_path_factory):
     wait_line(router, "READY")
     env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{zport}",
            "EW2D_ZENOH_MULTICAST": "false", "EW2D_KEY_PREFIX": "ew2d"}
-    os.environ.update(env)  # for this process's own sessions (BusSettings reads the env)
     hport = free_port()
     server = spawn("services.inference", "--port", str(hport), "--api-key", KEY, "--instance", "inf-test", env=env)
     try:
         wait_line(server, "READY")
-        with open_session(BusSettings()) as session:
-            yield {"session": session, "url": f"http://127.0.0.1:{hport}", "port": hport, "env": env,
-                   "server": server, "tmp": tmp_path_factory.mktemp("ckpt")}
+        with pytest.MonkeyPatch.context() as mp:  # this process's own sessions read the env; restored after
+            for k, v in env.items():
+                mp.setenv(k, v)
+            with open_session(BusSettings()) as session:
+                yield {"session": session, "url": f"http://127.0.0.1:{hport}", "port": hport, "env": env,
+                       "server": server, "tmp": tmp_path_factory.mktemp("ckpt")}
     finally:
         stop(server)
         stop(router)
