@@ -2,7 +2,7 @@
 each method's aligned ego frame against the robot view of the same scene (paper Sec. IV, "Image similarity").
 
 Pairs come from (a) synthetic planar worlds seen by a wide, moving ego camera and a fixed, narrower robot camera
-with known homographies (``synthetic_pairs``), or (b) the MuJoCo sim (``training.geoformer.sim_pairs``) rendering
+with known homographies (``synthetic_pairs``), or (b) the MuJoCo sim (``sim_pairs``) rendering
 the same scene from the moving ego camera and the robot's top camera. Methods on the same pairs: raw ego,
 GeoFormer, ORB+RANSAC, Project+Inpaint, and (synthetic only) the ground-truth warp as an upper bound.
 
@@ -16,6 +16,7 @@ import json
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from kornia.metrics import psnr, ssim
@@ -127,6 +128,77 @@ def synthetic_pools(cfg: GeoFormerConfig, tasks: int = 2, frames: int = 24, seed
     return pools
 
 
+# ------------------------------------------------------------------------------------------- sim pairs
+def _camera_rays(R: np.ndarray, fovy_deg: float, h: int, w: int, uv: np.ndarray) -> np.ndarray:
+    """World directions of pixels ``uv`` (n, 2) for a MuJoCo camera (looks along -z, +y up) of vertical fovy."""
+    f = 0.5 * h / math.tan(math.radians(fovy_deg) / 2)
+    d = np.stack([(uv[:, 0] + 0.5 - w / 2) / f, -(uv[:, 1] + 0.5 - h / 2) / f, -np.ones(len(uv))], 1)
+    return d @ R.T
+
+
+def table_homography(ego_pose, robot_pose, ego_fovy: float, robot_fovy: float, h: int, w: int) -> np.ndarray:
+    """Calibrated projection for Project+Inpaint in sim: the pixel homography ego -> robot camera induced by the
+    table plane z = 0 (flat-scene depth from calibration instead of a monocular depth network)."""
+    (c_e, R_e), (c_r, R_r) = ego_pose, robot_pose
+    uv = np.stack(np.meshgrid(np.linspace(0, w - 1, 9), np.linspace(0, h - 1, 9)), -1).reshape(-1, 2)
+    rays = _camera_rays(R_e, ego_fovy, h, w, uv)
+    ok = rays[:, 2] < -1e-6
+    pts = c_e + rays[ok] * (-c_e[2] / rays[ok, 2])[:, None]
+    cam = (pts - c_r) @ R_r                                           # world -> robot camera axes
+    f = 0.5 * h / math.tan(math.radians(robot_fovy) / 2)
+    proj = np.stack([w / 2 + f * cam[:, 0] / -cam[:, 2] - 0.5, h / 2 - f * cam[:, 1] / -cam[:, 2] - 0.5], 1)
+    H, _ = cv2.findHomography(uv[ok].astype(np.float32), proj.astype(np.float32), 0)
+    return H
+
+
+def sim_pairs(n: int, height: int = 240, width: int = 320, tasks=("open_box", "pick_place"), seed: int = 0,
+              hide_robot: bool = False) -> list[dict]:
+    """``n`` pairs rendered by MuJoCo: one simulator state seen by the moving ego camera and the robot's top
+    camera (``services.robot_sim.ego_camera.render_pair``); scenes re-randomised by seed, head time varied.
+    ``H_calib``: table-plane projection from the nominal head pose; ``H_pose``: from the true per-frame pose."""
+    import os  # noqa: PLC0415
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from services.robot_sim.config import SimConfig  # noqa: PLC0415
+    from services.robot_sim.ego_camera import EgoCamera, render_pair  # noqa: PLC0415
+    from services.robot_sim.model.frames import look_at_matrix  # noqa: PLC0415
+    from services.robot_sim.model.layout import EGO_FOVY_DEG, HEAD_HOME, TOP_CAMERA  # noqa: PLC0415
+    from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: PLC0415
+
+    pose = lambda c: (np.asarray(c["eye"], float), look_at_matrix(c["eye"], c["target"]))  # noqa: E731
+    pairs, rng = [], np.random.default_rng(seed)
+    per_task = -(-n // len(tasks))
+    for task in tasks:
+        cfg = SimConfig(task=task, seed=seed, image_hw=(height, width), cameras=("top",))
+        H_calib = table_homography(pose(HEAD_HOME), pose(TOP_CAMERA), EGO_FOVY_DEG, cfg.camera_fovy_deg,
+                                   height, width)
+        with MujocoRobot(cfg) as robot:
+            for i in range(per_task):
+                robot.reset(seed=seed * 1000 + i)
+                head, t = EgoCamera(seed=seed * 1000 + i), float(rng.uniform(0, 30))
+                views = render_pair(robot, head, t, hide_robot=hide_robot)
+                H_pose = table_homography(head.pose(t), pose(TOP_CAMERA), EGO_FOVY_DEG, cfg.camera_fovy_deg,
+                                          height, width)
+                pairs.append({"task": task, "ego": views["ego"], "robot": views["top"], "T_true": None,
+                              "H_calib": H_calib, "H_pose": H_pose})
+    return pairs[:n]
+
+
+def sim_pools(cfg: GeoFormerConfig, frames: int = 32, tasks=("open_box", "pick_place"), seed: int = 0):
+    """Unpaired training pools from the sim: ego frames (robot hidden: a person's view) and top-camera frames of
+    other states of the same task."""
+    from training.geoformer.train import TaskPool, to_chw_uint8  # noqa: PLC0415
+
+    pools = {}
+    for task in tasks:
+        ego = sim_pairs(frames, cfg.height, cfg.width, (task,), seed=seed, hide_robot=True)
+        rob = sim_pairs(frames, cfg.height, cfg.width, (task,), seed=seed + 1)
+        pools[task] = TaskPool(torch.stack([to_chw_uint8(p["ego"], cfg.height, cfg.width) for p in ego]),
+                               torch.stack([to_chw_uint8(p["robot"], cfg.height, cfg.width) for p in rob]))
+    return pools
+
+
 # ------------------------------------------------------------------------------------------- evaluation
 def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=None) -> dict[str, dict]:
     """Mean metrics per method over ``pairs`` (each: ego, robot, optional T_true / H_calib)."""
@@ -143,8 +215,10 @@ def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=
             outs["ground_truth_warp"] = Aligner.apply(ego, pair["T_true"].float()[None])
         outs["orb_ransac"], ok = orb.align(ego, rob)
         orb_ok += ok
-        if pair.get("H_calib") is not None:
+        if pair.get("H_calib") is not None:  # calibrated once (nominal head pose): head motion unknown
             outs["project_inpaint"] = project_inpaint(ego, pair["H_calib"], (h, w))
+        if pair.get("H_pose") is not None:   # per-frame head pose known: the classical pipeline's upper bound
+            outs["project_inpaint_true_pose"] = project_inpaint(ego, pair["H_pose"], (h, w))
         for name, img in outs.items():
             rows.setdefault(name, []).append(image_metrics(img, rob, lpips_net))
     table = {name: {k: float(np.mean([r[k] for r in rs])) for k in rs[0]} for name, rs in rows.items()}
@@ -163,7 +237,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     aligner = Aligner.from_checkpoint(args.checkpoint, args.device) if args.checkpoint else None
     if args.pairs == "sim":
-        from training.geoformer.sim_pairs import sim_pairs  # noqa: PLC0415
         pairs = sim_pairs(args.n, args.height, args.width)
     else:
         pairs = synthetic_pairs(args.n, args.height, args.width, seed=7)

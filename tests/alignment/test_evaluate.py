@@ -1,0 +1,74 @@
+"""Evaluation against ground truth: metrics by hand, synthetic pairs with known homographies, the baselines, and
+MuJoCo pairs (same state from the moving ego camera and the robot's top camera)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from training.geoformer.baselines import OrbRansac, project_depth_inpaint
+from training.geoformer.config import get_config
+from training.geoformer.evaluate import (evaluate_pairs, image_metrics, load_lpips, synthetic_pairs,
+                                         table_homography)
+from training.geoformer.model import Aligner, GeoFormer
+
+
+def test_psnr_ssim_by_hand():
+    a = np.full((32, 32, 3), 100, np.uint8)
+    b = a + np.uint8(round(0.1 * 255))  # every pixel off by 26/255
+    m = image_metrics(a, b)
+    assert m["psnr"] == pytest.approx(10 * math.log10(1 / (26 / 255) ** 2), abs=1e-3)
+    assert image_metrics(a, a)["ssim"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_lpips_is_reported_honestly():
+    net, why = load_lpips()
+    if net is None:
+        assert "lpips" in why.lower() or "alexnet" in why.lower()
+    else:  # weights present locally: identical images have zero distance
+        img = np.random.default_rng(0).integers(0, 255, (64, 64, 3), np.uint8)
+        assert image_metrics(img, img, net)["lpips"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_synthetic_pairs_ground_truth_and_baselines():
+    pairs = synthetic_pairs(4, 240, 320, seed=1)
+    assert all(p["ego"].shape == p["robot"].shape == (240, 320, 3) for p in pairs)
+    torch.manual_seed(0)
+    aligner = Aligner(GeoFormer(get_config("tiny")), "cpu")
+    table = evaluate_pairs(pairs, aligner)
+    assert set(table) == {"raw", "geoformer", "ground_truth_warp", "orb_ransac", "project_inpaint"}
+    raw, gt = table["raw"]["psnr"], table["ground_truth_warp"]["psnr"]
+    assert gt > raw + 10 and table["ground_truth_warp"]["ssim"] > 0.85  # the known T really aligns the views
+    assert table["orb_ransac"]["success_rate"] == 1.0 and table["orb_ransac"]["psnr"] > raw + 5
+    assert table["project_inpaint"]["psnr"] > raw  # calibrated to the nominal pose: better than raw
+    assert all(np.isfinite(v) for row in table.values() for v in row.values())
+
+
+def test_orb_ransac_recovers_a_known_homography():
+    pair = synthetic_pairs(1, 240, 320, seed=2, jitter=0.0)[0]
+    H = OrbRansac().homography(pair["ego"], pair["robot"])
+    corners = np.array([[40, 40, 1], [280, 40, 1], [280, 200, 1], [40, 200, 1]], float).T
+    proj = lambda M: (M @ corners)[:2] / (M @ corners)[2]  # noqa: E731
+    err = np.linalg.norm(proj(H) - proj(pair["H_calib"]), axis=0)  # pixels, at the corners of the robot view
+    assert err.mean() < 4.0 and err.max() < 10.0, err
+
+
+def test_table_homography_identity_and_depth_projection_identity():
+    pose = (np.array([0.3, 0.0, 1.0]), np.eye(3))  # a MuJoCo camera with identity orientation looks down (-z)
+    H = table_homography(pose, pose, 50.0, 50.0, 60, 80)
+    assert np.allclose(H / H[2, 2], np.eye(3), atol=1e-6)
+    img = np.random.default_rng(0).integers(0, 255, (20, 30, 3), np.uint8)
+    K = np.array([[30.0, 0, 15], [0, 30.0, 10], [0, 0, 1]])
+    out = project_depth_inpaint(img, np.ones((20, 30)), K, K, np.eye(4), (20, 30))
+    assert np.array_equal(out, img)
+
+
+def test_sim_pairs_same_state_two_cameras():
+    pytest.importorskip("mujoco")
+    from training.geoformer.evaluate import sim_pairs
+    pairs = sim_pairs(2, 120, 160, tasks=("open_box",), seed=0)
+    assert len(pairs) == 2 and pairs[0]["ego"].shape == (120, 160, 3) and pairs[0]["robot"].shape == (120, 160, 3)
+    assert not np.array_equal(pairs[0]["ego"], pairs[1]["ego"])  # the head moved / the scene re-randomised
+    table = evaluate_pairs(pairs)
+    assert table["project_inpaint_true_pose"]["psnr"] > table["raw"]["psnr"]  # the calibrated projection helps
