@@ -106,9 +106,14 @@ def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) ->
     return d
 
 
+def packb(obj: Any) -> bytes:
+    """msgpack bytes of plain data (dicts, lists, scalars, numpy arrays in the openpi convention). No schema."""
+    return msgpack.packb(obj, default=_default, use_bin_type=True)
+
+
 def encode(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> bytes:
     """Serialise a message to msgpack bytes."""
-    return msgpack.packb(to_wire(msg, image_format, jpeg_quality), default=_default, use_bin_type=True)
+    return packb(to_wire(msg, image_format, jpeg_quality))
 
 
 # ----------------------------------------------------------------------------------------------- decoding

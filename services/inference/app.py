@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import msgpack
 from anyio import to_thread
 from fastapi import FastAPI, HTTPException, Request, Response, WebSocket, WebSocketDisconnect
 from pydantic import BaseModel, ValidationError
@@ -38,7 +37,7 @@ MSGPACK_TYPES = ("application/msgpack", "application/x-msgpack", "application/vn
 
 
 def pack(obj: Any) -> bytes:
-    return msgpack.packb(obj, default=codec._default, use_bin_type=True)
+    return codec.packb(obj)
 
 
 class CheckpointRequest(BaseModel):

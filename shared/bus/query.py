@@ -8,17 +8,12 @@ from __future__ import annotations
 import logging
 from typing import Any, Callable
 
-import msgpack
 import zenoh
 
 from shared import codec
 from shared.errors import DecodeError
 
 log = logging.getLogger("ew2d.bus")
-
-
-def _pack(obj: dict) -> bytes:
-    return msgpack.packb(obj, default=codec._default, use_bin_type=True)
 
 
 def serve(session: zenoh.Session, key: str, handler: Callable[[dict], dict]) -> zenoh.Queryable:
@@ -35,7 +30,7 @@ def serve(session: zenoh.Session, key: str, handler: Callable[[dict], dict]) -> 
             log.warning("query on %s failed: %s", key, e)
             reply = {"error": f"{type(e).__name__}: {e}"}
         try:
-            query.reply(query.key_expr, _pack(reply))
+            query.reply(query.key_expr, codec.packb(reply))
         finally:
             query.drop()  # zenoh finalises a query only when it is dropped; a lingering reference would stall it
 
@@ -48,7 +43,7 @@ class QueryError(RuntimeError):
 
 def request(session: zenoh.Session, key: str, payload: dict[str, Any] | None = None, timeout: float = 5.0) -> dict:
     """Send one query and return the first reply as a dict; raises QueryError on error replies or no reply."""
-    for reply in session.get(key, payload=_pack(payload or {}), timeout=timeout):
+    for reply in session.get(key, payload=codec.packb(payload or {}), timeout=timeout):
         if reply.ok is None:
             raise QueryError(f"{key}: error reply {reply.err.payload.to_bytes()!r}")
         out = codec.unpack(reply.ok.payload.to_bytes())

@@ -3,7 +3,6 @@ after stop_after_s (relaxing to the measured pose); resume as soon as commands r
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

@@ -13,7 +13,6 @@ from shared.bus import (
 )
 from shared.bus.query import QueryError
 from shared.keys import Keys
-from shared.messages import ActionChunk
 from tests.conftest import free_port, spawn, stop, wait_line
 from tests.shared.payloads import assert_same, bad_payloads, example_messages, oversize_payload
 

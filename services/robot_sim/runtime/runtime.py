@@ -14,7 +14,6 @@ the last episode reset.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from collections import OrderedDict
 from concurrent.futures import Future
