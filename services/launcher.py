@@ -23,7 +23,7 @@ import numpy as np
 from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
 from shared.bus.settings import DEFAULT_ROUTER
 from shared.keys import Keys
-from shared.messages import Observation
+from shared.messages import Observation, RobotStatus
 
 SERVICES = ("robot_sim", "inference", "alignment", "teleop")
 log = logging.getLogger("ew2d.launcher")
@@ -57,11 +57,20 @@ def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> f
     return (time.perf_counter() - t0) * 1e3
 
 
+def summarize(status: RobotStatus) -> str:
+    """One log line of a robot's status: mode, tick, active chunk, safety flags set, non-zero counters."""
+    flags = [k for k, v in status.safety.model_dump().items() if v]
+    counters = ", ".join(f"{k}={v}" for k, v in sorted(status.counters.items()) if v)
+    return (f"robot {status.robot_id}: mode={status.mode} tick={status.tick} chunk={status.active_chunk_seq} "
+            f"safety={','.join(flags) or 'ok'} | {counters}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
     ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES) + " ('none': router only)")
     ap.add_argument("--listen", default=DEFAULT_ROUTER, help="router endpoint")
+    ap.add_argument("--report-every", type=float, default=5.0, help="seconds between robot status lines")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
@@ -88,13 +97,21 @@ def main(argv: list[str] | None = None) -> int:
             log.info("started %s (pid %d)", name, children[name].pid)
         with open_session(settings) as session:
             watcher = watch_alive(session, keys, lambda s, i, up: log.info("%s/%s %s", s, i, "up" if up else "down"))
-            t0 = time.monotonic()
+            statuses: dict[str, RobotStatus] = {}
+            status_sub = Subscriber(session, keys.robot_status("*"), RobotStatus,
+                                    lambda m, k: statuses.__setitem__(m.robot_id, m))
+            t0 = last_report = time.monotonic()
             while not stop.is_set() and (args.duration <= 0 or time.monotonic() - t0 < args.duration):
                 for name, proc in children.items():
                     if proc.poll() is not None:
                         log.error("service %s exited with code %s", name, proc.returncode)
                         stop.set()
+                if time.monotonic() - last_report >= args.report_every:
+                    last_report = time.monotonic()
+                    for status in list(statuses.values()):
+                        log.info("%s", summarize(status))
                 stop.wait(0.5)
+            status_sub.close()
             watcher.undeclare()
         failed = [n for n, p in children.items() if p.poll() not in (None, 0)]
         return 1 if failed else 0

@@ -27,3 +27,16 @@ def test_launcher_starts_the_router_passes_its_bus_self_check_and_stops():
     assert out.returncode == 0, out.stderr
     assert "bus self-check: message through the router" in out.stderr
     assert "loop stopped" in out.stderr
+
+
+def test_the_main_job_runs_the_loop_robot_executes_chunks_from_the_policy_server():
+    port = free_port()
+    env = {**__import__("os").environ, "EW2D_INFER_PORT": "0", "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
+    out = subprocess.run([sys.executable, "-m", "services.launcher", "--only", "robot_sim,inference", "--duration",
+                          "14", "--report-every", "3", "--listen", f"tcp/127.0.0.1:{port}"], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = [line for line in out.stderr.splitlines() if "robot robot0: mode=policy" in line]
+    assert lines, out.stderr[-3000:]
+    accepted = int(lines[-1].split("chunks_accepted=")[1].split(",")[0])
+    assert accepted > 0
