@@ -84,6 +84,10 @@ _REGISTRY: dict[str, GeoFormerConfig] = {
                             eval_every=30, checkpoint_every=30),
     # the paper's architecture at the paper's resolution, with learning rates that move within a short sim run
     "sim": GeoFormerConfig(lr_predictor=1e-4, lr_critic=1e-4, iterations=2000),
+    # a CPU-sized variant (half resolution, half widths): ~0.4 s/step on 2 cores instead of ~13 s
+    "sim-small": GeoFormerConfig(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128,
+                                 lr_predictor=1e-4, lr_critic=1e-4, iterations=600, log_every=50, eval_every=100,
+                                 checkpoint_every=200),
 }
 
 

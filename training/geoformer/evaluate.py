@@ -185,14 +185,15 @@ def sim_pairs(n: int, height: int = 240, width: int = 320, tasks=("open_box", "p
     return pairs[:n]
 
 
-def sim_pools(cfg: GeoFormerConfig, frames: int = 32, tasks=("open_box", "pick_place"), seed: int = 0):
-    """Unpaired training pools from the sim: ego frames (robot hidden: a person's view) and top-camera frames of
-    other states of the same task."""
+def sim_pools(cfg: GeoFormerConfig, frames: int = 32, tasks=("open_box", "pick_place"), seed: int = 0,
+              hide_robot: bool = False):
+    """Unpaired training pools from the sim: ego frames and top-camera frames of other states of the same task
+    (``hide_robot``: ego frames without the robot, like a person's view of the objects)."""
     from training.geoformer.train import TaskPool, to_chw_uint8  # noqa: PLC0415
 
     pools = {}
     for task in tasks:
-        ego = sim_pairs(frames, cfg.height, cfg.width, (task,), seed=seed, hide_robot=True)
+        ego = sim_pairs(frames, cfg.height, cfg.width, (task,), seed=seed, hide_robot=hide_robot)
         rob = sim_pairs(frames, cfg.height, cfg.width, (task,), seed=seed + 1)
         pools[task] = TaskPool(torch.stack([to_chw_uint8(p["ego"], cfg.height, cfg.width) for p in ego]),
                                torch.stack([to_chw_uint8(p["robot"], cfg.height, cfg.width) for p in rob]))
@@ -231,15 +232,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", help="GeoFormer model or training checkpoint (omit: baselines only)")
     ap.add_argument("--pairs", choices=("synthetic", "sim"), default="synthetic")
     ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--seed", type=int, default=7, help="scene/head seed (training pools use seeds 0, 1, ...)")
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = ap.parse_args(argv)
     aligner = Aligner.from_checkpoint(args.checkpoint, args.device) if args.checkpoint else None
     if args.pairs == "sim":
-        pairs = sim_pairs(args.n, args.height, args.width)
+        pairs = sim_pairs(args.n, args.height, args.width, seed=args.seed)
     else:
-        pairs = synthetic_pairs(args.n, args.height, args.width, seed=7)
+        pairs = synthetic_pairs(args.n, args.height, args.width, seed=args.seed)
     net, why = load_lpips(args.device)
     result = {"pairs": args.pairs, "n": len(pairs), "lpips": why or "alexnet",
               "methods": evaluate_pairs(pairs, aligner, net)}

@@ -127,6 +127,7 @@ class FusedCascade(nn.Module):
             cin = w.shape[1] // (h5 * w5)
             self.fc_weights.append(w.view(-1, cin, h5, w5).permute(0, 2, 3, 1).reshape(w.shape[0], -1).contiguous())
             pred.convs.to(memory_format=torch.channels_last)
+        self.eval()
 
     @torch.no_grad()
     def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:

@@ -3,6 +3,7 @@
 
     python -m training.geoformer.train --data DIR --out runs/geo [--config paper] [--iterations N] [--resume CKPT]
     python -m training.geoformer.train --synthetic --config tiny --out /tmp/geo      # self-contained demo
+    python -m training.geoformer.train --sim 64 --config sim-small --out runs/geo-sim   # MuJoCo ego/top pools
 
 DIR holds one folder per task with ``ego/`` and ``robot/`` image files (PNG/JPEG). Training is unpaired: every ego
 image is paired with a random robot image of the same task's pool (Appendix "Alignment process").
@@ -217,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", help="folder of <task>/{ego,robot}/ images")
     src.add_argument("--synthetic", action="store_true", help="synthetic task pools with known homographies")
+    src.add_argument("--sim", type=int, metavar="FRAMES", help="MuJoCo task pools: FRAMES ego + robot frames per task")
     ap.add_argument("--out", required=True)
     ap.add_argument("--iterations", type=int)
     ap.add_argument("--resume", help="training checkpoint to continue from")
@@ -226,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.synthetic:
         from training.geoformer.evaluate import synthetic_pools
         pools = synthetic_pools(cfg, seed=cfg.seed)
+    elif args.sim:
+        from training.geoformer.evaluate import sim_pools
+        pools = sim_pools(cfg, frames=args.sim, seed=cfg.seed)
     else:
         pools = load_pools(args.data, cfg)
     trainer = Trainer(cfg, pools, args.device)
