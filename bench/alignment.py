@@ -53,6 +53,18 @@ def matmul_gflops(device: torch.device, n: int = 2048, reps: int = 6) -> float:
     return 2 * n ** 3 / best / 1e9
 
 
+def memory_gbs(mb: int = 256, reps: int = 5) -> float:
+    """Sustained memory bandwidth (read + write) of one large tensor copy, GB/s."""
+    a = torch.empty(mb << 18)
+    b = torch.empty_like(a)
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        b.copy_(a)
+        best = min(best, time.perf_counter() - t0)
+    return 2 * a.numel() * 4 / best / 1e9
+
+
 def stats(ms: list[float]) -> dict[str, float]:
     a = np.asarray(ms)
     return {"mean": float(a.mean()), "median": float(np.median(a)), "p95": float(np.percentile(a, 95))}
@@ -126,9 +138,12 @@ def main() -> None:
     gflop = gflop_per_frame(cfg)
     cpu = torch.device("cpu")
     rate = matmul_gflops(cpu)
+    bw = memory_gbs()
+    fc_mb = sum(p.fc.weight.numel() for p in model.predictors) * 4 / 1e6
     model = model.eval()
     res = {"input": f"{cfg.height}x{cfg.width}", "dtype": "float32", "threads": torch.get_num_threads(),
-           "gflop_per_frame": gflop, "matmul_gflops": rate, "fp32_floor_ms": gflop / rate * 1e3}
+           "gflop_per_frame": gflop, "matmul_gflops": rate, "fp32_floor_ms": gflop / rate * 1e3,
+           "memory_gbs": bw, "fc_weights_mb": fc_mb, "fc_weight_read_floor_b1_ms": fc_mb / 1e3 / bw * 1e3}
     res["cpu"] = run_device(cpu, model, FusedCascade(model), ego, rob, args.rounds, args.per_round, pairs)
     res["cuda"] = None
     if args.device.startswith("cuda"):
@@ -145,7 +160,8 @@ def main() -> None:
 
     c = res["cpu"]
     print(f"GeoFormer @ {res['input']} fp32, {res['threads']} threads: {gflop:.2f} GFLOP/frame, matmul "
-          f"{rate:.0f} GFLOP/s -> fp32 floor {res['fp32_floor_ms']:.1f} ms/frame")
+          f"{rate:.0f} GFLOP/s -> fp32 floor {res['fp32_floor_ms']:.1f} ms/frame; at batch 1 the FC layers also "
+          f"read {fc_mb:.0f} MB of weights per frame: {res['fc_weight_read_floor_b1_ms']:.1f} ms at {bw:.0f} GB/s")
     for k, v in c.items():
         if k.endswith("_ms"):
             print(f"  {k[:-3]:22s} mean {v['mean']:7.2f}  median {v['median']:7.2f}  p95 {v['p95']:7.2f} ms/frame")
@@ -159,8 +175,8 @@ def main() -> None:
         g = res["cuda"]
         print(f"  CUDA ({g['device_name']}): fused b1 median {g['fused_b1_ms']['median']:.2f} ms, "
               f"b8 {g['fused_b8_ms']['median']:.2f} ms/frame")
-    flat = {"gflop_per_frame": gflop, "matmul_gflops": rate, "fp32_floor_ms": res["fp32_floor_ms"],
-            "threads": res["threads"]}
+    flat = {k: res[k] for k in ("gflop_per_frame", "matmul_gflops", "fp32_floor_ms", "memory_gbs",
+                                "fc_weights_mb", "fc_weight_read_floor_b1_ms", "threads")}
     for k, v in c.items():
         if k.endswith("_ms"):
             flat |= {f"{k[:-3]}_{s}_ms": x for s, x in v.items()}

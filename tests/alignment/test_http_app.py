@@ -119,7 +119,8 @@ def test_bad_align_batch_and_body_requests(client):
     r = client.post("/v1/homography/batch", files=[("images", ("e.png", png(EGO), "image/png"))] * 5,
                     data={"task": "task0"})
     assert r.status_code == 413 and "batch limit" in r.json()["detail"]
-    files = [("images", ("e.png", png(EGO), "image/png"))] * 3 + [("robot_images", ("r.png", png(ROB), "image/png"))] * 2
+    files = [("images", ("e.png", png(EGO), "image/png"))] * 3
+    files += [("robot_images", ("r.png", png(ROB), "image/png"))] * 2
     r = client.post("/v1/homography/batch", files=files)
     assert r.status_code == 422 and r.json()["detail"].startswith("robot_images:")
     big = np.random.default_rng(0).integers(0, 255, (1500, 1500, 3), np.uint8)

@@ -21,7 +21,8 @@ def test_paper_architecture_shapes_and_init():
     assert pred.head.out_features == 8
     w = torch.cat([m.weight.flatten() for m in pred.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.Linear))])
     assert w.std().item() == pytest.approx(0.02, rel=0.02) and abs(w.mean().item()) < 1e-3
-    assert all(float(m.bias.detach().abs().max()) == 0.0 for m in pred.modules() if hasattr(m, "bias") and m.bias is not None)
+    biases = [m.bias.detach() for m in pred.modules() if getattr(m, "bias", None) is not None]
+    assert biases and all(float(b.abs().max()) == 0.0 for b in biases)
     assert not any(isinstance(m, (torch.nn.BatchNorm2d, torch.nn.GroupNorm, torch.nn.LayerNorm))
                    for m in pred.modules())
 

@@ -47,7 +47,8 @@ def test_bad_requests_do_not_kill_the_server(server):
     url, proc = server
     with httpx.Client(base_url=url, timeout=30) as c:
         cases = [
-            c.post("/v1/homography", files={"image": ("x.png", b"\x89PNG garbage", "image/png")}, data={"task": "task0"}),
+            c.post("/v1/homography", files={"image": ("x.png", b"\x89PNG garbage", "image/png")},
+                   data={"task": "task0"}),
             c.post("/v1/homography", content=b"{}", headers={"content-type": "application/json"}),
             c.post("/v1/homography", files={"image": ("e.png", png(scene(64, 64)), "image/png")},
                    data={"model": "ghost"}),

@@ -110,10 +110,18 @@ class GeoFormer(nn.Module):
 
 
 class FusedCascade(nn.Module):
-    """Inference-only form of a trained ``GeoFormer`` with the same outputs (within float rounding): NHWC
-    (channels-last) convolutions, the ego half of the image pyramid built once and shared by all N predictors,
-    the FC weights permuted once to the NHWC flatten order (no layout copies before the large GEMV), and one
-    batched warp per refinement step. Optionally ``torch.compile``d (``compile=True``)."""
+    """Inference-only form of a trained ``GeoFormer`` with the same outputs (within float rounding, < 1e-4).
+
+    - NHWC (channels-last) convolutions; each scale's input lives in one preallocated NHWC buffer whose channels
+      are [features, pooled ego, pooled warped robot] (the order of the concatenation), so there is no ``cat``:
+      ReLU writes the conv output straight into its slot, the pooled images go into theirs;
+    - the ego half of the image pyramid is pooled once per frame and shared by all N predictors;
+    - buffers of odd-sized scales carry one zero row/column: TF SAME padding for the conv and ST-GAN's zero-padded
+      pooling both read it, with no ``pad`` copies;
+    - the FC weights are permuted once to the NHWC flatten order (the flatten is a view before the big GEMV);
+    - one batched warp per refinement step.
+    Buffers are reused between calls (per batch size): one call at a time per instance (the service locks).
+    """
 
     def __init__(self, model: GeoFormer):
         super().__init__()
@@ -121,31 +129,52 @@ class FusedCascade(nn.Module):
         self.model = model.eval()
         self.fc_weights = []
         levels = len(self.cfg.widths)
-        h5, w5 = same_size(self.cfg.height, levels), same_size(self.cfg.width, levels)
+        self.sizes = [(same_size(self.cfg.height, k), same_size(self.cfg.width, k)) for k in range(levels + 1)]
+        h5, w5 = self.sizes[-1]
         for pred in model.predictors:
             w = pred.fc.weight.detach()
             cin = w.shape[1] // (h5 * w5)
             self.fc_weights.append(w.view(-1, cin, h5, w5).permute(0, 2, 3, 1).reshape(w.shape[0], -1).contiguous())
             pred.convs.to(memory_format=torch.channels_last)
+        self._buffers: dict[tuple, list[torch.Tensor]] = {}
         self.eval()
+
+    def buffers(self, batch: int, dtype: torch.dtype, device: torch.device) -> list[torch.Tensor]:
+        key = (batch, dtype, device)
+        if key not in self._buffers:
+            if len(self._buffers) >= 4:
+                self._buffers.clear()
+            chans = [0, *self.cfg.widths]
+            bufs = []
+            for k, (h, w) in enumerate(self.sizes):
+                last = k == len(self.sizes) - 1  # read by the FC only: no conv padding
+                hp, wp = (h, w) if last else (h + h % 2, w + w % 2)
+                bufs.append(torch.zeros(batch, hp, wp, chans[k] + 6, dtype=dtype, device=device).permute(0, 3, 1, 2))
+            self._buffers[key] = bufs
+        return self._buffers[key]
 
     @torch.no_grad()
     def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
         """Images at the model resolution (B, 3, H, W) -> p_N (B, 8), no perturbation."""
-        cl = torch.channels_last
-        ego, rob = ego.contiguous(memory_format=cl), rob.contiguous(memory_format=cl)
-        ego_pyr = [ego]
-        for _ in self.cfg.widths:
-            ego_pyr.append(downsample(ego_pyr[-1]))
+        bufs = self.buffers(ego.shape[0], ego.dtype, ego.device)
+        chans = [0, *self.cfg.widths]
+        H, W = self.sizes[0]
+        bufs[0][:, 0:3, :H, :W].copy_(ego)
+        for k in range(1, len(bufs)):  # the ego pyramid, once for all predictors
+            h, w = self.sizes[k]
+            prev = bufs[k - 1][:, chans[k - 1]:chans[k - 1] + 3]
+            bufs[k][:, chans[k]:chans[k] + 3, :h, :w].copy_(F.avg_pool2d(prev, 2))
         p = torch.zeros(ego.shape[0], 8, dtype=ego.dtype, device=ego.device)
         for pred, fc_w in zip(self.model.predictors, self.fc_weights):
-            rob_lvl = warp(rob, self.model.transform(p)).contiguous(memory_format=cl)
-            feat = torch.cat([ego, rob_lvl], 1)
-            for k, conv in enumerate(pred.convs):
-                feat = F.relu(conv(pad_odd(feat)))
-                rob_lvl = downsample(rob_lvl)
-                feat = torch.cat([feat, ego_pyr[k + 1], rob_lvl], 1)
-            flat = feat.permute(0, 2, 3, 1).reshape(feat.shape[0], -1)  # NHWC memory: a view, no copy
+            bufs[0][:, 3:6, :H, :W].copy_(warp(rob, self.model.transform(p)))
+            for k, conv in enumerate(pred.convs, start=1):
+                h, w = self.sizes[k]
+                c = chans[k]
+                torch.clamp_min(conv(bufs[k - 1]), 0.0, out=bufs[k][:, :c, :h, :w])
+                prev = bufs[k - 1][:, chans[k - 1] + 3:chans[k - 1] + 6]
+                bufs[k][:, c + 3:c + 6, :h, :w].copy_(F.avg_pool2d(prev, 2))
+            top = bufs[-1]
+            flat = top.permute(0, 2, 3, 1).reshape(top.shape[0], -1)  # NHWC memory: a view, no copy
             hidden = F.relu(F.linear(flat, fc_w, pred.fc.bias))
             p = p + pred.head(hidden)
         return p
