@@ -28,9 +28,9 @@ services:
 
   alignment:
     build: {context: ., args: {EXTRAS: alignment}}
-    command: python -m services.alignment --host 0.0.0.0 --port 8001
+    command: python -m services.alignment --host 0.0.0.0 --port 8010
     environment: {<<: *bus}
-    ports: ["127.0.0.1:8001:8001"]
+    ports: ["127.0.0.1:8010:8010"]
     volumes: ["./runs:/app/runs"]
     depends_on: [router]
 
