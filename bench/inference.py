@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -37,6 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import httpx  # noqa: E402
+from _common import free_port, pct, scene  # noqa: E402
 import torch  # noqa: E402
 
 from services.inference.policy import LocalModelPolicy  # noqa: E402
@@ -45,27 +45,6 @@ from shared.action_layout import REST  # noqa: E402
 from shared.bus import BusSettings, Subscriber, open_session  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import ActionChunk, Observation  # noqa: E402
-
-
-def scene(rng: np.random.Generator) -> np.ndarray:
-    """A 240x320 RGB frame with smooth regions, edges and texture (JPEG-compresses like a camera image)."""
-    yy, xx = np.mgrid[0:240, 0:320].astype(np.float32)
-    img = np.stack([xx / 320 * 200, yy / 240 * 180, (xx + yy) / 560 * 150], -1)
-    for _ in range(12):
-        x, y, w, h = rng.integers(0, 280), rng.integers(0, 200), rng.integers(10, 80), rng.integers(10, 60)
-        img[y:y + h, x:x + w] = rng.uniform(0, 255, 3)
-    img += rng.normal(0, 6, img.shape)
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def pct(xs, q) -> float:
-    return float(np.percentile(np.asarray(xs) * 1e3, q))
 
 
 def start(args: list[str], env: dict) -> subprocess.Popen:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _common import free_port, pct, scene
 from shared import codec
 from shared.bus import BusSettings, Publisher, Subscriber, open_session
 from shared.images import decode_pixels, encode_pixels
@@ -33,28 +33,6 @@ from shared.keys import Keys
 from shared.messages import Observation
 
 HERE = Path(__file__).resolve().parent
-
-
-def scene(seed: int) -> np.ndarray:
-    """A 240x320 RGB frame with smooth regions, edges and texture (JPEG-compresses like a camera image)."""
-    rng = np.random.default_rng(seed)
-    yy, xx = np.mgrid[0:240, 0:320].astype(np.float32)
-    img = np.stack([xx / 320 * 200, yy / 240 * 180, (xx + yy) / 560 * 150], -1)
-    for _ in range(12):
-        x, y, w, h = rng.integers(0, 280), rng.integers(0, 200), rng.integers(10, 80), rng.integers(10, 60)
-        img[y:y + h, x:x + w] = rng.uniform(0, 255, 3)
-    img += rng.normal(0, 6, img.shape)
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def pct(xs, q) -> float:
-    return float(np.percentile(np.asarray(xs) * 1e3, q))
 
 
 def main() -> None:
