@@ -1,7 +1,8 @@
 """Transport benchmark: Observation round trip through the project's codec + bus vs raw zenoh, same run.
 
-An Observation with three 240x320 JPEG images plus state goes A -> B -> A between two OS processes over zenoh
-(peer to peer on 127.0.0.1, multicast off):
+An Observation with three 240x320 JPEG images plus state goes A -> B -> A between two OS processes over zenoh,
+peer to peer on 127.0.0.1 (multicast off; the headline figures), and again with both as clients of the embedded
+router process (the deployment default):
   - typed: A publishes with shared.bus.Publisher; B decodes and validates it (shared.bus.Subscriber) and
     re-publishes it; A decodes and validates the echo.
   - raw:   the same encoded bytes, zenoh put/subscribe only, no decoding.
@@ -35,6 +36,85 @@ from shared.messages import Observation
 HERE = Path(__file__).resolve().parent
 
 
+def measure(payload: bytes, obs0: Observation, topology: str, n: int, batch: int) -> tuple[list, list]:
+    """(raw round trips, typed round trips) in seconds, batches alternating, between this process and an echo."""
+    port = free_port()
+    router = None
+    if topology == "router":  # the deployment default: both ends are clients of the embedded router process
+        router = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", f"tcp/127.0.0.1:{port}"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        assert "READY" in router.stdout.readline()
+        settings = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
+        echo_args = ["client", f"tcp/127.0.0.1:{port}"]
+    else:
+        settings = BusSettings(mode="peer", listen=[f"tcp/127.0.0.1:{port}"], connect=[], multicast=False)
+        echo_args = ["peer", f"tcp/127.0.0.1:{port}"]
+    try:
+        with open_session(settings) as session:
+            return _measure(session, echo_args, payload, obs0, n, batch)
+    finally:
+        if router is not None:
+            router.terminate()
+            router.wait(5)
+
+
+def _measure(session, echo_args, payload, obs0, n, batch):
+    echo = subprocess.Popen([sys.executable, str(HERE / "transport_echo.py"), *echo_args],
+                            stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        assert "READY" in echo.stdout.readline()
+        got, ev = {}, threading.Event()
+
+        def on_raw(sample):
+            got["raw"] = time.perf_counter()
+            ev.set()
+
+        def on_typed(msg, key):
+            got["typed"] = msg.header.seq
+            ev.set()
+
+        raw_sub = session.declare_subscriber("ew2dbench/raw/pong", on_raw)
+        typed_sub = Subscriber(session, "ew2dbench/typed/pong", Observation, on_typed)
+        raw_pub = session.declare_publisher("ew2dbench/raw/ping")
+        typed_pub = Publisher(session, Keys().robot_obs("bench"), Observation, drop_when_congested=False)
+        time.sleep(0.5)
+
+        def raw_rt() -> float:
+            ev.clear()
+            t = time.perf_counter()
+            raw_pub.put(payload)
+            if not ev.wait(2.0):
+                raise RuntimeError("raw echo lost")
+            return time.perf_counter() - t
+
+        seq = [0]
+
+        def typed_rt() -> float:
+            seq[0] += 1
+            obs = obs0.model_copy(update={"header": obs0.header.model_copy(update={"seq": seq[0]})})
+            ev.clear()
+            t = time.perf_counter()
+            typed_pub.put(obs)
+            while got.get("typed") != seq[0]:
+                if not ev.wait(2.0):
+                    raise RuntimeError("typed echo lost")
+                ev.clear()
+            return time.perf_counter() - t
+
+        for _ in range(30):
+            raw_rt(), typed_rt()
+        raw, typed = [], []
+        while len(raw) < n:
+            raw += [raw_rt() for _ in range(batch)]
+            typed += [typed_rt() for _ in range(batch)]
+        raw_sub.undeclare()
+        typed_sub.close()
+        return raw, typed
+    finally:
+        echo.terminate()
+        echo.wait(5)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=400, help="round trips per path")
@@ -59,60 +139,9 @@ def main() -> None:
                                                         instruction="open the box", mode="policy")), Observation)
     payload = codec.encode(obs0)
 
-    port = free_port()
-    settings = BusSettings(mode="peer", listen=[f"tcp/127.0.0.1:{port}"], connect=[], multicast=False)
-    with open_session(settings) as session:
-        echo = subprocess.Popen([sys.executable, str(HERE / "transport_echo.py"), f"tcp/127.0.0.1:{port}"],
-                                stdout=subprocess.PIPE, text=True, env=dict(os.environ))
-        try:
-            assert "READY" in echo.stdout.readline()
-            got, ev = {}, threading.Event()
-
-            def on_raw(sample):
-                got["raw"] = time.perf_counter()
-                ev.set()
-
-            def on_typed(msg, key):
-                got["typed"] = msg.header.seq
-                ev.set()
-
-            session.declare_subscriber("ew2dbench/raw/pong", on_raw)
-            Subscriber(session, "ew2dbench/typed/pong", Observation, on_typed)
-            raw_pub = session.declare_publisher("ew2dbench/raw/ping")
-            typed_pub = Publisher(session, Keys().robot_obs("bench"), Observation, drop_when_congested=False)
-            time.sleep(0.5)
-
-            def raw_rt() -> float:
-                ev.clear()
-                t = time.perf_counter()
-                raw_pub.put(payload)
-                if not ev.wait(2.0):
-                    raise RuntimeError("raw echo lost")
-                return time.perf_counter() - t
-
-            seq = [0]
-
-            def typed_rt() -> float:
-                seq[0] += 1
-                obs = obs0.model_copy(update={"header": obs0.header.model_copy(update={"seq": seq[0]})})
-                ev.clear()
-                t = time.perf_counter()
-                typed_pub.put(obs)
-                while got.get("typed") != seq[0]:
-                    if not ev.wait(2.0):
-                        raise RuntimeError("typed echo lost")
-                    ev.clear()
-                return time.perf_counter() - t
-
-            for _ in range(30):
-                raw_rt(), typed_rt()
-            raw, typed = [], []
-            while len(raw) < args.n:
-                raw += [raw_rt() for _ in range(args.batch)]
-                typed += [typed_rt() for _ in range(args.batch)]
-        finally:
-            echo.terminate()
-            echo.wait(5)
+    results = {topo: measure(payload, obs0, topo, args.n, args.batch) for topo in ("p2p", "router")}
+    raw, typed = results["p2p"]
+    r_raw, r_typed = results["router"]
 
     fig = {
         "payload_kb": round(len(payload) / 1024, 1),
@@ -120,12 +149,18 @@ def main() -> None:
         "raw_rt_ms_p50": round(pct(raw, 50), 3), "raw_rt_ms_p99": round(pct(raw, 99), 3),
         "ratio_p50": round(pct(typed, 50) / pct(raw, 50), 3), "ratio_p99": round(pct(typed, 99) / pct(raw, 99), 3),
         "jpeg_encode_3_ms": round(jpeg_enc * 1e3, 3), "jpeg_decode_3_ms": round(jpeg_dec * 1e3, 3),
+        "router_bus_rt_ms_p50": round(pct(r_typed, 50), 3), "router_raw_rt_ms_p50": round(pct(r_raw, 50), 3),
+        "router_ratio_p50": round(pct(r_typed, 50) / pct(r_raw, 50), 3),
+        "router_ratio_p99": round(pct(r_typed, 99) / pct(r_raw, 99), 3),
         "n": len(raw),
     }
     print(f"Observation with 3x240x320 JPEG + state: {fig['payload_kb']} KiB, {fig['n']} round trips per path")
     print(f"  codec+bus  p50 {fig['bus_rt_ms_p50']:.3f} ms   p99 {fig['bus_rt_ms_p99']:.3f} ms")
     print(f"  raw zenoh  p50 {fig['raw_rt_ms_p50']:.3f} ms   p99 {fig['raw_rt_ms_p99']:.3f} ms")
     print(f"  ratio      p50 {fig['ratio_p50']:.2f}        p99 {fig['ratio_p99']:.2f}   (target p50 <= 1.3)")
+    print(f"  via the embedded router (the default topology): codec+bus p50 {fig['router_bus_rt_ms_p50']:.3f} ms, "
+          f"raw {fig['router_raw_rt_ms_p50']:.3f} ms, ratio p50 {fig['router_ratio_p50']:.2f} "
+          f"p99 {fig['router_ratio_p99']:.2f}")
     print(f"  outside the transport: JPEG encode of the 3 frames {fig['jpeg_encode_3_ms']:.2f} ms, "
           f"decode {fig['jpeg_decode_3_ms']:.2f} ms")
     print(json.dumps(fig))

@@ -1,6 +1,6 @@
 """Echo peer for bench/transport.py (not a benchmark itself).
 
-    python bench/transport_echo.py CONNECT_ENDPOINT
+    python bench/transport_echo.py MODE CONNECT_ENDPOINT      (MODE: peer | client)
 
 raw:   ew2dbench/raw/ping   -> the same bytes back on ew2dbench/raw/pong
 typed: ew2d/robot/bench/obs -> decoded + validated Observation, re-published on ew2dbench/typed/pong
@@ -16,7 +16,7 @@ from shared.messages import Observation
 
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *a: stop.set())
-settings = BusSettings(mode="peer", connect=[sys.argv[1]], listen=[], multicast=False)
+settings = BusSettings(mode=sys.argv[1], connect=[sys.argv[2]], listen=[], multicast=False)
 with open_session(settings) as s:
     raw_pong = s.declare_publisher("ew2dbench/raw/pong")
     s.declare_subscriber("ew2dbench/raw/ping", lambda sample: raw_pong.put(sample.payload.to_bytes()))
