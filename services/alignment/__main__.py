@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import socket
 import sys
 
@@ -30,12 +31,15 @@ def build_settings(argv: list[str] | None = None) -> AlignmentSettings:
     ap.add_argument("--device", help="auto | cpu | cuda[:N]")
     ap.add_argument("--api-key", help="require Authorization: Bearer <key> on /v1/*")
     ap.add_argument("--no-fused", action="store_true", help="eager inference instead of the fused path")
+    ap.add_argument("--no-zenoh", action="store_true", help="no liveliness token on the bus")
     args = ap.parse_args(argv)
     given = {k: v for k, v in {"host": args.host, "port": args.port, "checkpoint": args.checkpoint,
                                "model_dir": args.model_dir, "device": args.device, "api_key": args.api_key}.items()
              if v is not None}
     if args.no_fused:
         given["fused"] = False
+    if args.no_zenoh:
+        given["zenoh"] = False
     return AlignmentSettings(**given)
 
 
@@ -55,9 +59,33 @@ def run(s: AlignmentSettings) -> int:
     sock.bind((s.host, s.port))
     sock.listen(128)
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off", timeout_graceful_shutdown=3))
+    bus = _announce(s) if s.zenoh else None
+    # uvicorn handles SIGTERM/SIGINT while it runs, then re-raises them to the handlers found before it started:
+    # these no-op ones let run() return, so the token is withdrawn and the session closed before a clean exit 0.
+    signal.signal(signal.SIGTERM, lambda *a: None)
+    signal.signal(signal.SIGINT, lambda *a: None)
     print(f"READY http://{s.host}:{sock.getsockname()[1]}", flush=True)  # bound and listening: connects queue
-    server.run(sockets=[sock])
+    try:
+        server.run(sockets=[sock])
+    finally:
+        if bus is not None:
+            session, token = bus
+            token.undeclare()
+            session.close()
     return 0
+
+
+def _announce(s: AlignmentSettings):
+    """(session, liveliness token); without a reachable router: warn, and None (HTTP serves regardless)."""
+    from shared.bus import BusSettings, declare_alive, open_session  # noqa: PLC0415
+    from shared.keys import Keys  # noqa: PLC0415
+
+    try:
+        session = open_session(BusSettings())
+    except Exception as e:  # the HTTP service does not need the bus
+        log.warning("no zenoh session (%s): serving HTTP without a liveliness token", e)
+        return None
+    return session, declare_alive(session, Keys.from_env(), "alignment", s.instance)  # keep the token referenced
 
 
 def main(argv: list[str] | None = None) -> int:

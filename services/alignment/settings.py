@@ -3,6 +3,8 @@ override them. Built once in ``__main__`` and passed down (tests build their own
 
 from __future__ import annotations
 
+import os
+import socket
 from pathlib import Path
 from typing import Annotated
 
@@ -26,6 +28,10 @@ class AlignmentSettings(BaseSettings):
     max_image_side: int = Field(4096, ge=32)
     max_batch: int = Field(16, ge=1, le=256)
     jpeg_quality: int = Field(90, ge=1, le=100)
+    # a liveliness token ew2d/alive/alignment/{instance} on the bus (EW2D_ZENOH_*); HTTP keeps serving without one
+    zenoh: bool = True
+    instance: str = Field(default_factory=lambda: f"{socket.gethostname()}-{os.getpid()}"[:64],
+                          pattern=r"^[A-Za-z0-9_.\-]{1,64}$")
 
     @field_validator("checkpoint", mode="before")
     @classmethod

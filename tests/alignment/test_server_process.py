@@ -61,3 +61,23 @@ def test_bad_requests_do_not_kill_the_server(server):
         assert all(isinstance(r.json()["detail"], str) for r in cases)
         assert c.get("/healthz").status_code == 200
     assert proc.poll() is None
+
+
+def test_liveliness_token_on_the_bus_and_clean_sigterm():
+    from shared.bus import BusSettings, alive_services, open_session
+    from shared.keys import Keys
+
+    bus_port, http_port = free_port(), free_port()
+    router = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{bus_port}")
+    try:
+        wait_line(router, "READY")
+        env = {"EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{bus_port}", "EW2D_ALIGN_INSTANCE": "geo-test"}
+        proc = spawn("services.alignment", "--port", str(http_port), "--device", "cpu", env=env)
+        wait_line(proc, "READY")
+        with open_session(BusSettings(connect=[f"tcp/127.0.0.1:{bus_port}"])) as session:
+            assert ("alignment", "geo-test") in alive_services(session, Keys(), timeout=2.0)
+            proc.terminate()
+            assert proc.wait(15) == 0
+            assert ("alignment", "geo-test") not in alive_services(session, Keys(), timeout=1.0)
+    finally:
+        stop(router)
