@@ -16,6 +16,7 @@ services:
     build: {context: ., args: {EXTRAS: robot_sim}}
     command: python -m services.robot_sim
     environment: {<<: *bus, EW2D_ROBOT_ROBOT_ID: robot0}
+    cap_add: [SYS_NICE]  # real-time priority for the 30 Hz control thread (falls back with a warning without it)
     depends_on: [router]
 
   inference:
