@@ -104,10 +104,12 @@ def test_liveliness_reports_a_killed_process_gone_and_queries_time_out_cleanly()
             watcher = watch_alive(session, Keys(), lambda s, i, up: events.append((s, i, up)))
             peer = spawn("tests.shared.bus_peer", "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}",
                          "--instance", "doomed")
-            wait_line(peer, "READY")
-            _wait_alive(session, "doomed")
-            peer.kill()
-            peer.wait()
+            try:
+                wait_line(peer, "READY")
+                _wait_alive(session, "doomed")
+            finally:
+                peer.kill()  # also when the checks above fail: no stray process
+                peer.wait()
             t0 = time.monotonic()
             while ("bus_peer", "doomed", False) not in events and time.monotonic() - t0 < 15:
                 time.sleep(0.1)
