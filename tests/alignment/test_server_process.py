@@ -73,11 +73,14 @@ def test_liveliness_token_on_the_bus_and_clean_sigterm():
         wait_line(router, "READY")
         env = {"EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{bus_port}", "EW2D_ALIGN_INSTANCE": "geo-test"}
         proc = spawn("services.alignment", "--port", str(http_port), "--device", "cpu", env=env)
-        wait_line(proc, "READY")
-        with open_session(BusSettings(connect=[f"tcp/127.0.0.1:{bus_port}"])) as session:
-            assert ("alignment", "geo-test") in alive_services(session, Keys(), timeout=2.0)
-            proc.terminate()
-            assert proc.wait(15) == 0
-            assert ("alignment", "geo-test") not in alive_services(session, Keys(), timeout=1.0)
+        try:
+            wait_line(proc, "READY")
+            with open_session(BusSettings(connect=[f"tcp/127.0.0.1:{bus_port}"])) as session:
+                assert ("alignment", "geo-test") in alive_services(session, Keys(), timeout=2.0)
+                proc.terminate()
+                assert proc.wait(15) == 0
+                assert ("alignment", "geo-test") not in alive_services(session, Keys(), timeout=1.0)
+        finally:
+            stop(proc)
     finally:
         stop(router)

@@ -107,11 +107,13 @@ def test_sigkill_mid_episode_leaves_every_earlier_episode_loadable(tmp_path):
     rnd = random.Random(0)
     for attempt in range(3):  # kill at a different moment each time, on the same dataset
         proc = spawn("tests.shared.episode_writer_proc", str(root))
-        for _ in range(3):
-            wait_line(proc, "COMMITTED")
-        time.sleep(rnd.uniform(0.0, 0.05))
-        proc.kill()
-        proc.wait()
+        try:
+            for _ in range(3):
+                wait_line(proc, "COMMITTED")
+            time.sleep(rnd.uniform(0.0, 0.05))
+        finally:
+            proc.kill()
+            proc.wait()
         store = EpisodeStore(root)
         indices = store.episode_indices()
         assert len(indices) >= 3 * (attempt + 1) and indices == list(range(len(indices)))
