@@ -62,35 +62,31 @@ def _exchange_all_and_bad(session):
     assert "larger than the limit" in stats["last_error"]  # the oversize one came last
 
 
+def _peer_exchange(session, mode: str, endpoint: str, instance: str) -> None:
+    """Start the echo peer (``mode``, connecting to ``endpoint``) and run the whole exchange with it."""
+    peer = spawn("tests.shared.bus_peer", "--mode", mode, "--connect", endpoint,
+                 "--max-payload", str(MAX_PAYLOAD), "--instance", instance)
+    try:
+        wait_line(peer, "READY")
+        _wait_alive(session, instance)
+        _exchange_all_and_bad(session)
+    finally:
+        stop(peer)
+
+
 def test_two_processes_peer_to_peer_on_loopback():
-    port = free_port()
-    settings = BusSettings(mode="peer", listen=[f"tcp/127.0.0.1:{port}"], connect=[], multicast=False)
-    with open_session(settings) as session:
-        peer = spawn("tests.shared.bus_peer", "--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}",
-                     "--max-payload", str(MAX_PAYLOAD), "--instance", "p2p")
-        try:
-            wait_line(peer, "READY")
-            _wait_alive(session, "p2p")
-            _exchange_all_and_bad(session)
-        finally:
-            stop(peer)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open_session(BusSettings(mode="peer", listen=[endpoint], connect=[], multicast=False)) as session:
+        _peer_exchange(session, "peer", endpoint, "p2p")
 
 
 def test_two_processes_through_the_embedded_router_process():
-    port = free_port()
-    router = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = spawn("shared.bus", "--listen", endpoint)
     try:
         wait_line(router, "READY")
-        settings = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
-        with open_session(settings) as session:
-            peer = spawn("tests.shared.bus_peer", "--mode", "client", "--connect", f"tcp/127.0.0.1:{port}",
-                         "--max-payload", str(MAX_PAYLOAD), "--instance", "viarouter")
-            try:
-                wait_line(peer, "READY")
-                _wait_alive(session, "viarouter")
-                _exchange_all_and_bad(session)
-            finally:
-                stop(peer)
+        with open_session(BusSettings(mode="client", connect=[endpoint], multicast=False)) as session:
+            _peer_exchange(session, "client", endpoint, "viarouter")
     finally:
         stop(router)
 
