@@ -1,16 +1,22 @@
-"""Shared fixtures: free loopback ports, subprocess helpers, zenoh settings on 127.0.0.1 with multicast off."""
+"""Shared fixtures: free loopback ports, subprocess helpers with deadlines, ``eventually`` for condition waits,
+zenoh settings on 127.0.0.1 with multicast off."""
 
 from __future__ import annotations
 
 import os
+import queue
 import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from typing import Callable, TypeVar
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+T = TypeVar("T")
 
 
 def free_port() -> int:
@@ -19,30 +25,88 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def router_env(port: int) -> dict[str, str]:
+    """Bus settings of a client of the router on 127.0.0.1:``port`` (every process test has its own port)."""
+    return {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{port}",
+            "EW2D_ZENOH_MULTICAST": "false"}
+
+
+def eventually(predicate: Callable[[], T], timeout: float, what: str, interval: float = 0.05) -> T:
+    """Poll ``predicate`` until it returns a truthy value (returned) or ``timeout`` s pass (AssertionError naming
+    ``what`` and the last value or exception)."""
+    deadline = time.monotonic() + timeout
+    last: object = None
+    while True:
+        try:
+            value = predicate()
+            if value:
+                return value
+            last = value
+        except AssertionError as e:  # a predicate may assert; the last failure is reported
+            last = e
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"{what}: not within {timeout} s (last: {last!r})")
+        time.sleep(interval)
+
+
+class _Lines:
+    """A reader thread per process so ``wait_line`` can give up at a deadline instead of blocking in readline."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.q: queue.Queue[str | None] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, args=(proc.stdout,), daemon=True).start()
+
+    def _read(self, stream) -> None:
+        for line in stream:
+            self.q.put(line)
+        self.q.put(None)
+
+
+_readers: dict[int, _Lines] = {}
+
+
 def spawn(module: str, *args: str, env: dict | None = None) -> subprocess.Popen:
-    """Start ``python -m module args`` from the repo root; stdout is a pipe (text)."""
-    return subprocess.Popen([sys.executable, "-m", module, *args], cwd=REPO, stdout=subprocess.PIPE,
+    """Start ``python -m module args`` from the repo root; stdout is a pipe (text), read by ``wait_line``."""
+    proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=REPO, stdout=subprocess.PIPE,
                             stderr=None, text=True, env={**os.environ, **(env or {})})
+    _readers[proc.pid] = _Lines(proc)
+    return proc
 
 
-def wait_line(proc: subprocess.Popen, marker: str, limit: int = 200) -> str:
-    for _ in range(limit):
-        line = proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"process exited before printing {marker!r} (rc={proc.poll()})")
+def wait_line(proc: subprocess.Popen, marker: str, timeout: float = 60.0) -> str:
+    """The first stdout line containing ``marker``; RuntimeError when the process exits or ``timeout`` s pass."""
+    lines = _readers.setdefault(proc.pid, _Lines(proc))
+    deadline = time.monotonic() + timeout
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise RuntimeError(f"{marker!r} not printed within {timeout} s (rc={proc.poll()}; "
+                               f"last lines {lines.seen[-5:]!r})")
+        try:
+            line = lines.q.get(timeout=remaining)
+        except queue.Empty:
+            continue
+        if line is None:
+            lines.q.put(None)  # stay at end of stream for later calls
+            raise RuntimeError(f"process exited before printing {marker!r} (rc={proc.wait()}; "
+                               f"last lines {lines.seen[-5:]!r})")
+        lines.seen.append(line)
         if marker in line:
             return line
-    raise RuntimeError(f"{marker!r} not printed")
 
 
-def stop(proc: subprocess.Popen) -> None:
+def stop(proc: subprocess.Popen, timeout: float = 5.0) -> int:
+    """SIGTERM, then SIGKILL after ``timeout`` s; returns the exit code."""
     if proc.poll() is None:
         proc.terminate()
         try:
-            proc.wait(5)
+            proc.wait(timeout)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+    _readers.pop(proc.pid, None)
+    return proc.returncode
 
 
 @pytest.fixture

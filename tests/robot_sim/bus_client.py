@@ -25,7 +25,7 @@ def router_and_service(module: str, *flags: str):
         env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": endpoint, "EW2D_ZENOH_MULTICAST": "false",
                "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
         proc = spawn(module, *flags, env=env)
-        wait_line(proc, "READY", limit=2000)
+        wait_line(proc, "READY", timeout=120)
         yield endpoint, proc
     finally:
         if proc is not None:

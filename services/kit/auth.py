@@ -1,0 +1,27 @@
+"""API-key auth for FastAPI: one dependency for routes (401 with a detail naming the header), one check for
+websocket handshakes. Keys are sent as ``Authorization: Api-Key <key>`` or ``Authorization: Bearer <key>``."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from fastapi import HTTPException, Request, WebSocket
+
+from shared.kit.auth import authorized
+
+DETAIL = "authorization: missing or wrong API key (send 'Authorization: Api-Key <key>' or 'Bearer <key>')"
+
+
+def api_key_dependency(api_key: str | None) -> Callable[[Request], None]:
+    """A dependency for ``APIRouter(dependencies=[Depends(api_key_dependency(key))])``; a no-op without a key."""
+
+    def check(request: Request) -> None:
+        if not authorized(request.headers.get("authorization"), api_key):
+            raise HTTPException(401, detail=DETAIL, headers={"WWW-Authenticate": "Bearer"})
+
+    return check
+
+
+def websocket_authorized(ws: WebSocket, api_key: str | None) -> bool:
+    """True when the handshake carries the key (or none is configured); refuse with ``ws.close(1008)`` if not."""
+    return authorized(ws.headers.get("authorization"), api_key)
