@@ -1,6 +1,6 @@
 """Local launcher: the full loop without docker -- an embedded zenoh router plus every service, as OS processes.
 
-    python -m services.launcher [--duration S] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
+    python -m services.launcher [--duration S] [--until-chunks N] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
 
 Services whose package has no ``__main__`` yet are reported and skipped. Every child gets the same bus settings
 (``EW2D_ZENOH_*``) pointing at the router. Ctrl-C (or --duration) stops everything.
@@ -71,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES) + " ('none': router only)")
     ap.add_argument("--listen", default=DEFAULT_ROUTER, help="router endpoint")
     ap.add_argument("--report-every", type=float, default=5.0, help="seconds between robot status lines")
+    ap.add_argument("--until-chunks", type=int, default=0,
+                    help="stop (exit 0) once a robot has accepted this many policy chunks; with --duration as the "
+                         "deadline, exit 1 if none did by then (0: off)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
@@ -101,19 +104,30 @@ def main(argv: list[str] | None = None) -> int:
             status_sub = Subscriber(session, keys.robot_status("*"), RobotStatus,
                                     lambda m, k: statuses.__setitem__(m.robot_id, m))
             t0 = last_report = time.monotonic()
+            reached = False
             while not stop.is_set() and (args.duration <= 0 or time.monotonic() - t0 < args.duration):
                 for name, proc in children.items():
                     if proc.poll() is not None:
                         log.error("service %s exited with code %s", name, proc.returncode)
                         stop.set()
-                if time.monotonic() - last_report >= args.report_every:
+                done = [st for st in list(statuses.values())
+                        if args.until_chunks and st.counters.get("chunks_accepted", 0) >= args.until_chunks]
+                if done or time.monotonic() - last_report >= args.report_every:
                     last_report = time.monotonic()
                     for status in list(statuses.values()):
                         log.info("%s", summarize(status))
-                stop.wait(0.5)
+                if done:
+                    log.info("robot %s accepted %d chunks: stopping (--until-chunks %d)", done[0].robot_id,
+                             done[0].counters["chunks_accepted"], args.until_chunks)
+                    reached = True
+                    break
+                stop.wait(0.2)
             status_sub.close()
             watcher.undeclare()
         failed = [n for n, p in children.items() if p.poll() not in (None, 0)]
+        if args.until_chunks and not reached:
+            log.error("no robot accepted %d chunks before the deadline", args.until_chunks)
+            return 1
         return 1 if failed else 0
     finally:
         for proc in [*children.values(), router]:

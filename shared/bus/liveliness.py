@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
-from typing import Callable
+from typing import Callable, Iterator
 
 import zenoh
 
@@ -40,3 +41,13 @@ def watch_alive(session: zenoh.Session, keys: Keys, callback: Callable[[str, str
             log.warning("liveliness callback failed for %s: %r", sample.key_expr, e)
 
     return session.liveliness().declare_subscriber(keys.all_alive(), on_sample, history=True)
+
+
+@contextlib.contextmanager
+def alive(session: zenoh.Session, keys: Keys, service: str, instance: str) -> Iterator[zenoh.LivelinessToken]:
+    """``with alive(session, keys, "robot_sim", "robot0"):`` -- the token lives exactly as long as the block."""
+    token = declare_alive(session, keys, service, instance)
+    try:
+        yield token
+    finally:
+        token.undeclare()

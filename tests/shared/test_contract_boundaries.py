@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -13,7 +14,7 @@ HEAVY = ("torch", "mujoco", "fastapi", "pinocchio", "kornia", "uvicorn")
 def test_importing_all_of_shared_pulls_in_no_heavy_framework():
     code = (
         "import sys, shared, shared.codec, shared.messages, shared.keys, shared.bus, shared.hal, shared.episodes, "
-        "shared.action_layout, shared.images\n"
+        "shared.action_layout, shared.images, shared.kit\n"
         f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
@@ -31,12 +32,14 @@ def test_launcher_starts_the_router_passes_its_bus_self_check_and_stops():
 
 def test_the_main_job_runs_the_loop_robot_executes_chunks_from_the_policy_server():
     port = free_port()
-    env = {**__import__("os").environ, "EW2D_INFER_PORT": "0", "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
+    env = {**os.environ, "EW2D_INFER_PORT": "0", "EW2D_ALIGN_PORT": "0", "MUJOCO_GL": "egl",
+           "PYOPENGL_PLATFORM": "egl"}
+    # ends as soon as the robot has accepted 3 chunks (exit 0); 90 s is only the deadline
     out = subprocess.run([sys.executable, "-m", "services.launcher", "--only", "robot_sim,inference", "--duration",
-                          "14", "--report-every", "3", "--listen", f"tcp/127.0.0.1:{port}"], cwd=REPO, env=env,
+                          "90", "--until-chunks", "3", "--listen", f"tcp/127.0.0.1:{port}"], cwd=REPO, env=env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [line for line in out.stderr.splitlines() if "robot robot0: mode=policy" in line]
     assert lines, out.stderr[-3000:]
     accepted = int(lines[-1].split("chunks_accepted=")[1].split(",")[0])
-    assert accepted > 0
+    assert accepted >= 3
