@@ -18,8 +18,9 @@ import os
 import re
 from dataclasses import dataclass
 
+from shared.kit.types import ID_RE as _ID
+
 DEFAULT_PREFIX = "ew2d"
-_ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 _PREFIX = re.compile(r"^[A-Za-z0-9_.\-]+(/[A-Za-z0-9_.\-]+)*$")
 
 

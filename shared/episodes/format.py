@@ -7,12 +7,14 @@ import os
 import re
 from pathlib import Path
 
+from shared.kit.types import ID_RE
+
 FORMAT_NAME = "ew2d-episodes"
 FORMAT_VERSION = 1
 SOURCES = ("HB", "HT", "G", "R")  # in-the-wild ego, task-specific ego, glove, robot (paper Alg. 1)
 EPISODE_DIR = re.compile(r"^episode_(\d{6,})$")
 PARTIAL_PREFIX = ".partial-"
-CAMERA_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+CAMERA_NAME = ID_RE  # camera names follow the id alphabet
 
 
 class EpisodeFormatError(ValueError):
