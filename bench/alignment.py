@@ -1,4 +1,4 @@
-"""GeoFormer alignment benchmark: per-frame latency of predict T + inverse-align (paper eq. 5 / eq. 14) at
+"""GeoFormer alignment benchmark: per-frame latency of predict T + inverse-align (paper eq. (5) = eq. (14)) at
 240x320, fp32, batch 1 and batch 8, eager vs the fused inference path, side by side with the ORB+RANSAC and
 Project+Inpaint baselines on the same frames, in the same run (rounds interleave the paths so machine noise hits
 all alike). Also: the floating-point floor = GFLOP per frame / a measured fp32 matmul rate, and the fused-vs-eager
@@ -21,11 +21,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from training.device import select_device  # noqa: E402
 from training.geoformer.baselines import OrbRansac, project_inpaint  # noqa: E402
+from training.geoformer.checkpoint import load_model  # noqa: E402
 from training.geoformer.config import get_config  # noqa: E402
-from training.geoformer.evaluate import synthetic_pairs  # noqa: E402
+from training.geoformer.data import synthetic_pairs  # noqa: E402
 from training.geoformer.model import FusedCascade, GeoFormer, same_size  # noqa: E402
-from training.geoformer.warp import align_ego  # noqa: E402
+from training.geoformer.warp import inverse_align  # noqa: E402
 
 
 def gflop_per_frame(cfg) -> float:
@@ -74,8 +76,8 @@ def run_device(device: torch.device, model: GeoFormer, fused: FusedCascade, ego:
                rounds: int, per_round: int, orb_frames=None) -> dict:
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     paths = {
-        "eager": lambda e, r: align_ego(e, model.transform(model(e, r)[0])),
-        "fused": lambda e, r: align_ego(e, model.transform(fused(e, r))),
+        "eager": lambda e, r: inverse_align(e, model.transform(model(e, r)[0])),
+        "fused": lambda e, r: inverse_align(e, model.transform(fused(e, r))),
     }
     times: dict[str, list[float]] = {f"{p}_b{b}": [] for p in paths for b in (1, 8)}
     times |= {"orb_ransac_b1": [], "project_inpaint_b1": []} if orb_frames else {}
@@ -105,7 +107,7 @@ def run_device(device: torch.device, model: GeoFormer, fused: FusedCascade, ego:
                 times["project_inpaint_b1"].append((time.perf_counter() - t0) * 1e3)
         # fused == eager (outputs: p and the aligned frames)
         p_e, p_f = model(ego, rob)[0], fused(ego, rob)
-        a_e, a_f = align_ego(ego, model.transform(p_e)), align_ego(ego, model.transform(p_f))
+        a_e, a_f = inverse_align(ego, model.transform(p_e)), inverse_align(ego, model.transform(p_f))
     out = {f"{k}_ms": stats(v) for k, v in times.items()}
     out["fused_vs_eager_max_abs_p"] = float((p_e - p_f).abs().max())
     out["fused_vs_eager_max_abs_T"] = float((model.transform(p_e) - model.transform(p_f)).abs().max())
@@ -125,7 +127,6 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.checkpoint:
-        from training.geoformer.checkpoint import load_model
         model = load_model(args.checkpoint)[0]
     else:
         torch.manual_seed(0)
@@ -147,16 +148,17 @@ def main() -> None:
     res["cpu"] = run_device(cpu, model, FusedCascade(model), ego, rob, args.rounds, args.per_round, pairs)
     res["cuda"] = None
     if args.device.startswith("cuda"):
-        if torch.cuda.is_available():
-            dev = torch.device(args.device)
+        try:
+            dev = select_device(args.device)
+        except ValueError as e:
+            print(f"note: {e}: CUDA figures skipped")
+        else:
             gm = GeoFormer(cfg).to(dev).eval()
             gm.load_state_dict(model.state_dict())
             res["cuda"] = run_device(dev, gm, FusedCascade(gm), ego.to(dev), rob.to(dev), args.rounds,
                                      args.per_round)
             res["cuda"]["device_name"] = torch.cuda.get_device_name(dev)
             res["cuda"]["matmul_gflops"] = matmul_gflops(dev)
-        else:
-            print("note: --device cuda asked for, but CUDA is not available: CUDA figures skipped")
 
     c = res["cpu"]
     print(f"GeoFormer @ {res['input']} fp32, {res['threads']} threads: {gflop:.2f} GFLOP/frame, matmul "

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from shared.images import image_header_shape
-from training.geoformer.model import Aligner
+from training.device import select_device
+from training.geoformer.aligner import Aligner
 from training.geoformer.warp import pixel_matrices, support_mask
 
 IMAGE_TYPES = ("application/octet-stream", "")
@@ -46,19 +47,10 @@ class Served:
                 "meta": self.aligner.meta}
 
 
-def resolve_device(device: str) -> torch.device:
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} requested but CUDA is not available")
-    return dev
-
-
 class AlignmentEngine:
     def __init__(self, device: str = "auto", fused: bool = True, model_dir: Path = Path("models"),
                  max_image_side: int = 4096, max_batch: int = 16):
-        self.device, self.fused, self.model_dir = resolve_device(device), fused, Path(model_dir)
+        self.device, self.fused, self.model_dir = select_device(device), fused, Path(model_dir)
         self.max_image_side, self.max_batch = max_image_side, max_batch
         self.models: dict[str, Served] = {}
 

@@ -12,7 +12,7 @@ import torch
 
 from training.geoformer import checkpoint as ckpt
 from training.geoformer.config import get_config
-from training.geoformer.evaluate import synthetic_world
+from training.geoformer.data import synthetic_world
 from training.geoformer.model import GeoFormer
 
 

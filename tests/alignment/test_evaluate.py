@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import torch
 
+from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, project_depth_inpaint
 from training.geoformer.config import get_config
-from training.geoformer.evaluate import (evaluate_pairs, image_metrics, load_lpips, synthetic_pairs,
-                                         table_homography)
-from training.geoformer.model import Aligner, GeoFormer
+from training.geoformer.data import sim_pairs, synthetic_pairs, table_homography
+from training.geoformer.evaluate import evaluate_pairs, image_metrics, load_lpips
+from training.geoformer.model import GeoFormer
 
 
 def test_psnr_ssim_by_hand():
@@ -65,8 +66,6 @@ def test_table_homography_identity_and_depth_projection_identity():
 
 
 def test_sim_pairs_same_state_two_cameras():
-    pytest.importorskip("mujoco")
-    from training.geoformer.evaluate import sim_pairs
     pairs = sim_pairs(2, 120, 160, tasks=("open_box",), seed=0)
     assert len(pairs) == 2 and pairs[0]["ego"].shape == (120, 160, 3) and pairs[0]["robot"].shape == (120, 160, 3)
     assert not np.array_equal(pairs[0]["ego"], pairs[1]["ego"])  # the head moved / the scene re-randomised

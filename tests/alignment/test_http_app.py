@@ -31,7 +31,9 @@ def post(client, route, files, data=None):
 
 
 def test_health_and_models(client):
-    assert client.get("/healthz").json() == {"status": "ok", "models": ["tiny-geo"], "device": "cpu"}
+    health = client.get("/healthz").json()
+    assert {k: health[k] for k in ("status", "models", "device")} == {"status": "ok", "models": ["tiny-geo"],
+                                                                       "device": "cpu"}
     body = client.get("/v1/models").json()
     assert body["default"] == "tiny-geo"
     (m,) = body["models"]

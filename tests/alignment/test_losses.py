@@ -1,4 +1,5 @@
-"""Eqs. 15-17 and the score-margin gate, on hand-computed values."""
+"""Paper eqs. (15)-(17), Appendix A, the score-margin gate and the composite of paper eq. (4), on hand-computed
+values."""
 
 import pytest
 import torch
@@ -20,7 +21,7 @@ class LinearCritic(nn.Module):
         return (self.w * img).flatten(1).sum(1)
 
 
-def test_adversarial_and_displacement_by_hand():
+def test_eq15_adversarial_and_displacement_terms_by_hand():
     assert adversarial_loss(torch.tensor([1.0, 3.0])).item() == -2.0
     deltas = torch.ones(5, 2, 8)  # N=5 steps, B=2: each ||dp||^2 = 8 -> 5 * 8
     assert displacement_loss(deltas).item() == 40.0
@@ -29,19 +30,19 @@ def test_adversarial_and_displacement_by_hand():
 
 
 @pytest.mark.parametrize("c,expected", [(0.3, 0.1), (0.4, 0.0), (0.6, 0.0), (0.8, 0.0), (0.9, 0.1), (1.0, 0.2)])
-def test_coverage_hinge(c, expected):
+def test_eq15_coverage_hinge(c, expected):
     mask = torch.full((2, 1, 4, 4), c)
     assert coverage_loss(mask, 0.4, 0.8).item() == pytest.approx(expected, abs=1e-6)
 
 
-def test_generator_and_critic_loss_by_hand():
+def test_eq15_generator_and_eq16_critic_loss_by_hand():
     assert generator_loss(torch.tensor(-1.0), torch.tensor(2.0), torch.tensor(0.1), 0.5, 1.0).item() == \
         pytest.approx(0.1)
     # E[C(fake)] - E[C(real)] + 10 * 0.5 = 1 - 3 + 5
     assert critic_loss(torch.tensor([3.0, 3.0]), torch.tensor([0.0, 2.0]), torch.tensor(0.5), 10.0).item() == 3.0
 
 
-def test_gradient_penalty_of_a_linear_critic():
+def test_eq17_gradient_penalty_of_a_linear_critic():
     real, fake = torch.rand(3, 3, 2, 2), torch.rand(3, 3, 2, 2)
     alpha = torch.tensor([0.0, 0.5, 1.0])
     # ||grad|| = |w| * sqrt(12) for a 3x2x2 image

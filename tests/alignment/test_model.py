@@ -1,4 +1,5 @@
-"""Predictors and cascade as the Appendix describes them; the fused inference path equals eager."""
+"""Predictors and cascade as Appendix A describes them (the refinement step of paper eq. (3) by hand); the fused
+inference path equals eager."""
 
 import pytest
 import torch
@@ -37,6 +38,30 @@ def test_critic_architecture():
     out = critic(torch.rand(2, 3, 240, 320))
     assert out.shape == (2, 1, 8, 10)
     assert critic.score(torch.rand(2, 3, 240, 320)).shape == (2,)
+
+
+def test_eq3_refinement_step_by_hand():
+    """G_n with zero weights outputs its head bias b_n: Delta p_1 = b_1 = a one-pixel shift, so G_2 sees the robot
+    image moved by one pixel (eq. (2)), and p_N = b_1 + b_2."""
+    cfg = get_config("tiny")
+    model = GeoFormer(cfg)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.zero_()
+        model.predictors[0].head.bias[0] = 2 / (cfg.width - 1)  # p1: x translation, normalized units
+        model.predictors[1].head.bias[7] = 0.25
+    seen = []
+    model.predictors[1].register_forward_hook(lambda m, inputs, out: seen.append(inputs[1]))
+    ego = torch.rand(1, 3, cfg.height, cfg.width)
+    rob = torch.arange(float(cfg.width)).expand(1, 3, cfg.height, cfg.width).contiguous()
+    p, deltas = model(ego, rob)
+    b1, b2 = torch.zeros(8), torch.zeros(8)
+    b1[0], b2[7] = 2 / (cfg.width - 1), 0.25
+    assert torch.allclose(deltas[0, 0], b1) and torch.allclose(deltas[1, 0], b2) and not deltas[2:].any()
+    assert torch.allclose(p[0], b1 + b2)
+    rob_warp = seen[0][0, 0, 0]  # one row of what G_2 saw: columns 1..W-1 of the robot image, then 0
+    assert torch.allclose(rob_warp, torch.cat([torch.arange(1.0, cfg.width), torch.zeros(1)]), atol=1e-3)
+    assert torch.allclose(model.refinement_step(1, ego, rob, b1[None]), b2[None])
 
 
 def test_cascade_has_independent_predictors_and_sums_residuals():

@@ -1,4 +1,4 @@
-"""Eq. 1 / eqs. 9-10: the traceless generator and its exponential."""
+"""Paper eq. (1) and eqs. (9)-(10), Appendix A: the traceless generator P_p and its exponential T_p."""
 
 import math
 
@@ -8,23 +8,25 @@ import torch
 from training.geoformer.sl3 import sl3_exp, sl3_exp_series, sl3_generator
 
 
-def test_generator_layout_by_hand():
+def test_eq9_generator_layout_by_hand():
     P = sl3_generator(torch.arange(1.0, 9.0))
     assert P.tolist() == [[3, 2, 1], [6, -10, 5], [4, 8, 7]]
     assert float(torch.trace(P)) == 0.0
 
 
-def test_exp_of_translation_and_diagonal_by_hand():
+def test_eq1_and_eq10_exp_of_translation_and_diagonal_by_hand():
     t = torch.tensor([0.3, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float64)  # P nilpotent: exp = I + P
-    assert torch.allclose(sl3_exp_series(t), torch.tensor([[1, 0, 0.3], [0, 1, 0], [0, 0, 1]], dtype=torch.float64))
+    shift = torch.tensor([[1, 0, 0.3], [0, 1, 0], [0, 0, 1]], dtype=torch.float64)
+    assert torch.allclose(sl3_exp_series(t), shift) and torch.allclose(sl3_exp(t), shift)
     a, b = 0.2, -0.1
     d = torch.tensor([0, 0, a, 0, 0, 0, b, 0], dtype=torch.float64)  # P = diag(a, -a-b, b)
     expected = torch.diag(torch.tensor([math.exp(a), math.exp(-a - b), math.exp(b)], dtype=torch.float64))
     assert torch.allclose(sl3_exp_series(d), expected, atol=1e-12)
+    assert torch.allclose(sl3_exp(d), expected, atol=1e-12)
 
 
 @pytest.mark.parametrize("scale", [0.05, 0.3, 1.0])
-def test_series_matches_matrix_exp(scale):
+def test_eq10_series_matches_eq1_matrix_exp(scale):
     p = torch.randn(64, 8, dtype=torch.float64, generator=torch.Generator().manual_seed(0)) * scale
     assert torch.allclose(sl3_exp_series(p, 20), sl3_exp(p), atol=1e-9 * max(1.0, math.exp(6 * scale)))
     # float32 (what the model uses) agrees too

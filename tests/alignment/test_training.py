@@ -9,8 +9,8 @@ from safetensors.torch import save_file
 
 from training.geoformer import checkpoint as ckpt
 from training.geoformer.config import GeoFormerConfig, get_config
-from training.geoformer.evaluate import synthetic_pools
-from training.geoformer.train import Trainer, get_batch, main
+from training.geoformer.data import get_batch, synthetic_pools
+from training.geoformer.train import Trainer, main
 
 TINY = get_config("tiny")
 

@@ -1,22 +1,43 @@
-"""Warp conventions: identity, support mask, OpenCV pixel equivalence, and the inverse alignment (eq. 5 / eq. 14)
-undoing a homography applied with OpenCV, at two resolutions."""
+"""Warp conventions (paper eq. (2)), the support mask M_T (eq. (13), Appendix A), OpenCV pixel equivalence, and the
+inverse alignment (paper eq. (5) = eq. (14), Appendix A): by hand, and undoing a homography applied with OpenCV at
+two resolutions."""
 
 import cv2
 import numpy as np
 import pytest
 import torch
 
-from training.geoformer.evaluate import p_zoom, synthetic_world
-from training.geoformer.model import Aligner
+from training.geoformer.aligner import Aligner
+from training.geoformer.data import p_zoom, synthetic_world
 from training.geoformer.sl3 import sl3_exp
-from training.geoformer.warp import pixel_matrices, support_mask, warp, warp_with_mask
+from training.geoformer.warp import inverse_align, pixel_matrices, support_mask, warp, warp_with_mask
 
 
 def scene(h, w, seed=0):
     return np.clip(synthetic_world(h, w, np.random.default_rng(seed)), 0, 255).astype(np.uint8)
 
 
-def test_identity_warp_and_full_support():
+def test_eq2_warp_of_a_one_pixel_shift_by_hand():
+    # sample at x + 1 pixel (2 / (W - 1) in normalized, corner-aligned units): each column takes its right
+    # neighbour's value, the last column falls outside the source and is zero
+    w = 9
+    ramp = torch.arange(1.0, w + 1).expand(1, 1, 4, w).contiguous()
+    T = torch.tensor([[[1.0, 0, 2 / (w - 1)], [0, 1, 0], [0, 0, 1]]])
+    out = warp(ramp, T)
+    assert torch.allclose(out[0, 0, 0], torch.tensor([2.0, 3, 4, 5, 6, 7, 8, 9, 0]), atol=1e-4)
+
+
+def test_eq5_inverse_align_of_a_one_pixel_shift_by_hand():
+    # M_T = [1 x 8, 0]; M_T * I_ego = [1, 2, .., 8, 0]; Warp(.; T^-1) samples at x - 1: [0, 1, 2, .., 8]
+    w = 9
+    ego = torch.arange(1.0, w + 1).expand(1, 1, 4, w).contiguous()
+    T = torch.tensor([[[1.0, 0, 2 / (w - 1)], [0, 1, 0], [0, 0, 1]]])
+    assert torch.allclose(support_mask(T, (4, w))[0, 0, 0], torch.tensor([1.0] * 8 + [0.0]), atol=1e-4)
+    aligned = inverse_align(ego, T)
+    assert torch.allclose(aligned[0, 0, 0], torch.arange(0.0, w), atol=1e-4)
+
+
+def test_eq2_identity_warp_and_full_support():
     img = torch.rand(2, 3, 24, 32)
     T = torch.eye(3).expand(2, 3, 3).contiguous()
     out, mask = warp_with_mask(img, T)
@@ -24,7 +45,7 @@ def test_identity_warp_and_full_support():
     assert torch.allclose(mask, torch.ones_like(mask))
 
 
-def test_support_mask_of_a_shift_by_hand():
+def test_eq13_support_mask_of_a_half_width_shift_by_hand():
     # sample at x + 1 (normalized): the right half of the output falls outside the source -> coverage 1/2
     T = torch.tensor([[[1.0, 0, 1.0], [0, 1, 0], [0, 0, 1]]])
     m = support_mask(T, (8, 33))
@@ -45,7 +66,7 @@ def test_pixel_matrix_reproduces_kornia_warp_in_opencv(size):
 
 
 @pytest.mark.parametrize("size", [(240, 320), (480, 640)])
-def test_inverse_align_undoes_opencv_homography(size):
+def test_eq5_inverse_align_undoes_opencv_homography(size):
     h, w = size
     robot = scene(h, w, seed=3)
     # a known robot-to-ego warp, normalized: zoom-in + shift + perspective; the same T serves both resolutions

@@ -1,4 +1,5 @@
-"""GeoFormer predictors and their cascade (paper eqs. 2-3, Appendix eqs. 11 and "Optimization").
+"""GeoFormer's nn.Modules: the predictors G_n, their cascade (paper eqs. (2)-(3), Appendix A eqs. (11)-(12) and
+"Optimization") and its fused inference form. Inference on images is ``aligner.Aligner``; files, ``checkpoint``.
 
 Each predictor G_n: five 4x4 stride-2 convolutions (TF "SAME" padding, as the public ST-GAN code) of widths
 (32, 64, 128, 256, 512), the average-pooled six-channel input [I_ego, I_rob^warp] concatenated to the features at
@@ -70,7 +71,8 @@ class Predictor(nn.Module):
 
 
 class GeoFormer(nn.Module):
-    """The cascade: p_n = p_{n-1} + G_n(I_ego, Warp(I_rob; T_{p_{n-1}})); the robot-to-ego warp T = exp(P_{p_N})."""
+    """The cascade of paper eq. (3): p_n = p_{n-1} + G_n(I_ego, Warp(I_rob; T_{p_{n-1}})); the robot-to-ego warp is
+    T = exp(P_{p_N}) (paper eq. (1))."""
 
     def __init__(self, cfg: GeoFormerConfig):
         super().__init__()
@@ -78,8 +80,13 @@ class GeoFormer(nn.Module):
         self.predictors = nn.ModuleList(Predictor(cfg) for _ in range(cfg.num_steps))
 
     def transform(self, p: torch.Tensor) -> torch.Tensor:
-        """T_p by the paper's K_terms-term series (eq. 10)."""
+        """T_p by the paper's K_terms-term series (paper eq. (10), Appendix A)."""
         return sl3_exp_series(p, self.cfg.exp_terms)
+
+    def refinement_step(self, n: int, ego: torch.Tensor, rob: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+        """Paper eq. (3) (= eq. (12), Appendix A): Delta p_n = G_n(I_ego, Warp(I_rob; T_{p_{n-1}})), n = 0..N-1 here;
+        ``p`` is p_{n-1} (B, 8). The cascade then sets p_n = p_{n-1} + Delta p_n."""
+        return self.predictors[n](ego, warp(rob, self.transform(p)))
 
     def forward(self, ego: torch.Tensor, rob: torch.Tensor,
                 p0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -89,8 +96,8 @@ class GeoFormer(nn.Module):
             raise ValueError(f"GeoFormer wants (B, {expected}) images, got {tuple(ego.shape)} and {tuple(rob.shape)}")
         p = torch.zeros(ego.shape[0], 8, dtype=ego.dtype, device=ego.device) if p0 is None else p0
         deltas = []
-        for predictor in self.predictors:
-            dp = predictor(ego, warp(rob, self.transform(p)))
+        for n in range(len(self.predictors)):
+            dp = self.refinement_step(n, ego, rob, p)
             deltas.append(dp)
             p = p + dp
         return p, torch.stack(deltas)
@@ -101,12 +108,6 @@ class GeoFormer(nn.Module):
         if tuple(img.shape[-2:]) == size:
             return img
         return F.interpolate(img, size=size, mode="bilinear", align_corners=False, antialias=True)
-
-    @torch.no_grad()
-    def predict(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
-        """Inference (no perturbation): the normalized robot-to-ego warp T (B, 3, 3) for images of any size."""
-        p, _ = self(self.resize(ego), self.resize(rob))
-        return self.transform(p)
 
 
 class FusedCascade(nn.Module):
@@ -178,56 +179,3 @@ class FusedCascade(nn.Module):
             hidden = F.relu(F.linear(flat, fc_w, pred.fc.bias))
             p = p + pred.head(hidden)
         return p
-
-
-class Aligner:
-    """Inference on RGB uint8 arrays (H, W, 3) of any size: predicts T at the model resolution, applies eq. 5 /
-    eq. 14 (I_align = Warp(M_T * I_ego; T^-1)) at the ego frame's own resolution. Used by the service and eval."""
-
-    def __init__(self, model: GeoFormer, device: str | torch.device | None = None, fused: bool = True,
-                 references: dict[str, torch.Tensor] | None = None, meta: dict | None = None):
-        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        self.model = model.to(self.device).eval()
-        self.cfg = model.cfg
-        self.engine = FusedCascade(self.model) if fused else None
-        self.references = references or {}
-        self.meta = meta or {}
-
-    @classmethod
-    def from_checkpoint(cls, path, device: str | torch.device | None = None, fused: bool = True) -> "Aligner":
-        from training.geoformer.checkpoint import load_model  # noqa: PLC0415
-
-        model, meta, refs = load_model(path, "cpu")
-        return cls(model, device, fused, refs, meta)
-
-    def to_model_batch(self, images: list) -> torch.Tensor:
-        """RGB uint8 arrays or (3, h, w) uint8 tensors -> (B, 3, H_img, W_img) float in [0, 1] on the device."""
-        out = []
-        for img in images:
-            t = img if torch.is_tensor(img) else torch.from_numpy(img).permute(2, 0, 1)
-            out.append(self.model.resize(t[None].to(self.device, torch.float32) / 255.0))
-        return torch.cat(out)
-
-    @torch.no_grad()
-    def predict_p(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
-        return self.engine(ego, rob) if self.engine is not None else self.model(ego, rob)[0]
-
-    @torch.no_grad()
-    def homographies(self, egos: list, robots: list) -> torch.Tensor:
-        """Normalized robot-to-ego warps T (B, 3, 3) for paired lists of images (any sizes)."""
-        p = self.predict_p(self.to_model_batch(egos), self.to_model_batch(robots))
-        return self.model.transform(p)
-
-    @staticmethod
-    def apply(ego, T: torch.Tensor):
-        """Eq. 5 / eq. 14 on one RGB uint8 frame with a normalized T (1, 3, 3) -> aligned RGB uint8, same size."""
-        from training.geoformer.warp import align_ego  # noqa: PLC0415
-
-        t = torch.from_numpy(ego).permute(2, 0, 1)[None].to(T.device, torch.float32)
-        out = align_ego(t, T.to(torch.float32))[0].permute(1, 2, 0)
-        return out.round().clamp(0, 255).to(torch.uint8).cpu().numpy()
-
-    def align(self, ego, robot):
-        """-> (aligned ego RGB uint8 at the ego's resolution, T (1, 3, 3))."""
-        T = self.homographies([ego], [robot])
-        return self.apply(ego, T), T

@@ -1,4 +1,5 @@
-"""The homography parameterisation of paper eq. 1 (= Appendix eqs. 9-10): p in R^8 -> traceless P -> T = exp(P).
+"""The homography parameterisation of paper eq. (1) (= eqs. (9)-(10), Appendix A): p in R^8 -> traceless P_p ->
+T_p = exp(P_p).
 
 ``T`` acts on homogeneous *normalized* image coordinates ([-1, 1], corner-aligned, as kornia's
 ``normalize_homography``); see ``warp`` for the pixel conversion.
@@ -10,7 +11,8 @@ import torch
 
 
 def sl3_generator(p: torch.Tensor) -> torch.Tensor:
-    """Paper eq. 1 / eq. 9: P_p = [[p3, p2, p1], [p6, -p3-p7, p5], [p4, p8, p7]] (zero trace). p: (..., 8)."""
+    """Paper eq. (9), Appendix A (the P_p of eq. (1)): P_p = [[p3, p2, p1], [p6, -p3-p7, p5], [p4, p8, p7]]
+    (zero trace). p: (..., 8)."""
     if p.shape[-1] != 8:
         raise ValueError(f"p must have 8 components in its last axis, got shape {tuple(p.shape)}")
     p1, p2, p3, p4, p5, p6, p7, p8 = p.unbind(-1)
@@ -21,7 +23,8 @@ def sl3_generator(p: torch.Tensor) -> torch.Tensor:
 
 
 def sl3_exp_series(p: torch.Tensor, terms: int = 20) -> torch.Tensor:
-    """Paper eq. 10: T_p = exp(P_p) ~ sum_{k=0}^{K_terms-1} P_p^k / k!  (K_terms = 20 in the paper). p: (..., 8)."""
+    """Paper eq. (10), Appendix A: T_p = exp(P_p) ~ sum_{k=0}^{K_terms-1} P_p^k / k! (K_terms = 20 in the paper).
+    p: (..., 8)."""
     P = sl3_generator(p)
     eye = torch.eye(3, dtype=P.dtype, device=P.device).expand_as(P)
     T = eye.clone()
@@ -33,5 +36,5 @@ def sl3_exp_series(p: torch.Tensor, terms: int = 20) -> torch.Tensor:
 
 
 def sl3_exp(p: torch.Tensor) -> torch.Tensor:
-    """Paper eq. 1: T_p = exp(P_p) with the exact matrix exponential (``torch.linalg.matrix_exp``)."""
+    """Paper eq. (1): T_p = exp(P_p) with the exact matrix exponential (``torch.linalg.matrix_exp``)."""
     return torch.linalg.matrix_exp(sl3_generator(p))

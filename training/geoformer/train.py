@@ -1,5 +1,6 @@
-"""GeoFormer training, top to bottom: data (task pools, get_batch), the history buffer, one training step
-(WGAN-GP critic updates behind the score-margin gate, then the predictor update), eval, checkpoint, main.
+"""GeoFormer training, top to bottom: the history buffer, one training step (WGAN-GP critic updates behind the
+score-margin gate, then the predictor update), eval, checkpoint, main. The data (task pools, ``get_batch``, the
+synthetic and sim sources) is ``training.geoformer.data``.
 
     python -m training.geoformer.train --data DIR --out runs/geo [--config paper] [--iterations N] [--resume CKPT]
     python -m training.geoformer.train --synthetic --config tiny --out /tmp/geo      # self-contained demo
@@ -15,72 +16,22 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
 import torch
 
+from training.device import select_device
 from training.geoformer import checkpoint as ckpt
 from training.geoformer.config import GeoFormerConfig, config_names, get_config
 from training.geoformer.critic import Critic
+from training.geoformer.data import TaskPool, get_batch, load_pools, sim_pools, synthetic_pools
 from training.geoformer.losses import (adversarial_loss, coverage_loss, critic_loss, displacement_loss,
                                        generator_loss, gradient_penalty, score_margin_gate)
 from training.geoformer.model import GeoFormer
 from training.geoformer.warp import composite, warp_with_mask
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
-
-# ----------------------------------------------------------------------------------------------------- data
-@dataclass
-class TaskPool:
-    ego: torch.Tensor    # (n, 3, H, W) uint8
-    robot: torch.Tensor  # (m, 3, H, W) uint8
-
-
-def to_chw_uint8(rgb: np.ndarray, height: int, width: int) -> torch.Tensor:
-    """RGB uint8 (h, w, 3) -> (3, height, width) uint8, resized with area interpolation when needed."""
-    if rgb.shape[:2] != (height, width):
-        rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).contiguous()
-
-
-def load_pools(root: str | Path, cfg: GeoFormerConfig) -> dict[str, TaskPool]:
-    pools = {}
-    for task_dir in sorted(p for p in Path(root).iterdir() if p.is_dir()):
-        views = {}
-        for view in ("ego", "robot"):
-            files = sorted(f for f in (task_dir / view).glob("*") if f.suffix.lower() in IMAGE_SUFFIXES)
-            imgs = [cv2.imread(str(f), cv2.IMREAD_COLOR) for f in files]
-            imgs = [to_chw_uint8(cv2.cvtColor(i, cv2.COLOR_BGR2RGB), cfg.height, cfg.width) for i in imgs
-                    if i is not None]
-            views[view] = torch.stack(imgs) if imgs else None
-        if views["ego"] is not None and views["robot"] is not None:
-            pools[task_dir.name] = TaskPool(views["ego"], views["robot"])
-    if not pools:
-        raise ValueError(f"{root}: no task folder with both ego/ and robot/ images")
-    return pools
-
-
-def get_batch(pools: dict[str, TaskPool], batch_size: int, gen: torch.Generator,
-              device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """B ego images drawn uniformly over all tasks' ego frames, each with a random robot image of its own task."""
-    tasks = list(pools)
-    sizes = torch.tensor([len(pools[t].ego) for t in tasks])
-    flat = torch.randint(int(sizes.sum()), (batch_size,), generator=gen)
-    bounds = sizes.cumsum(0)
-    ego, rob = [], []
-    for i in flat.tolist():
-        t = int(torch.searchsorted(bounds, i, right=True))
-        pool = pools[tasks[t]]
-        ego.append(pool.ego[i - int(bounds[t] - sizes[t])])
-        rob.append(pool.robot[int(torch.randint(len(pool.robot), (1,), generator=gen))])
-    to = lambda xs: torch.stack(xs).to(device, torch.float32) / 255.0  # noqa: E731
-    return to(ego), to(rob)
-
-
+# ----------------------------------------------------------------------------------------------- history
 class History:
     """Ring buffer of recent composites I_rob+ego for the critic (Appendix "Loss design")."""
 
@@ -105,7 +56,7 @@ class Trainer:
     def __init__(self, cfg: GeoFormerConfig, pools: dict[str, TaskPool], device: str | torch.device = "cpu"):
         if cfg.predictor_updates != 1:
             raise ValueError("predictor_updates: only 1 predictor update per iteration is implemented")
-        self.cfg, self.pools, self.device = cfg, pools, torch.device(device)
+        self.cfg, self.pools, self.device = cfg, pools, select_device(device)
         torch.manual_seed(cfg.seed)  # network initialisation
         self.model = GeoFormer(cfg).to(self.device)
         self.critic = Critic(cfg).to(self.device)
@@ -222,14 +173,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--iterations", type=int)
     ap.add_argument("--resume", help="training checkpoint to continue from")
-    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     args = ap.parse_args(argv)
     cfg = get_config(args.config)
     if args.synthetic:
-        from training.geoformer.evaluate import synthetic_pools
         pools = synthetic_pools(cfg, seed=cfg.seed)
     elif args.sim:
-        from training.geoformer.evaluate import sim_pools
         pools = sim_pools(cfg, frames=args.sim, seed=cfg.seed)
     else:
         pools = load_pools(args.data, cfg)

@@ -1,5 +1,6 @@
-"""Differentiable homography warps with kornia: Warp(I; T), the valid-support mask, the composite (paper eq. 4,
-Appendix eq. 13) and the inverse alignment of ego frames (paper eq. 4b / Appendix eq. 15).
+"""Differentiable homography warps with kornia: Warp(I; T) (paper eq. (2), Appendix eq. (11)), the valid-support
+mask and the composite (paper eq. (4), Appendix eq. (13)) and the inverse alignment of ego frames (paper eq. (5),
+Appendix eq. (14)).
 
 Convention (ST-GAN's): ``Warp(I; T)`` samples ``I`` at ``T x`` for every output position ``x``, with ``x`` in
 normalized, corner-aligned coordinates ([-1, 1], pixel centres of the first/last column at -1/+1; kornia's
@@ -16,7 +17,8 @@ from kornia.geometry.transform import homography_warp
 
 
 def warp(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
-    """Warp(I; T): bilinear sampling of ``img`` (B, C, H, W) at ``T x``; outside the support is zero-padded."""
+    """Paper eq. (2), Appendix eq. (11): Warp(I; T), bilinear sampling of ``img`` (B, C, H, W) at ``T x``; outside
+    the support is zero-padded. In the cascade ``T = T_{p_{n-1}}`` and ``I = I_rob``."""
     if img.ndim != 4 or T.shape != (img.shape[0], 3, 3):
         raise ValueError(f"warp wants img (B,C,H,W) and T (B,3,3), got {tuple(img.shape)} and {tuple(T.shape)}")
     dsize = tuple(img.shape[-2:]) if dsize is None else tuple(dsize)
@@ -25,25 +27,27 @@ def warp(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = Non
 
 
 def warp_with_mask(img: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Appendix eq. 12: (Warp(I; T), M_T = clip(Warp(1; T), 0, 1)), sampled in one batched call (C+1 channels)."""
+    """Paper eq. (13), Appendix A: (Warp(I; T), M_T = clip(Warp(1; T), 0, 1)), sampled in one batched call (C+1
+    channels). The composite of the same equation is ``composite``."""
     ones = torch.ones_like(img[:, :1])
     out = warp(torch.cat([img, ones], 1), T)
     return out[:, :-1], out[:, -1:].clamp(0.0, 1.0)
 
 
 def support_mask(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """M_T = clip(Warp(1; T), 0, 1) at ``size`` = (h, w): (B, 1, h, w), 1 where ``T x`` lies inside the source."""
+    """M_T of paper eq. (13), Appendix A, alone: clip(Warp(1; T), 0, 1) at ``size`` = (h, w), shape (B, 1, h, w),
+    1 where ``T x`` lies inside the source."""
     ones = torch.ones(T.shape[0], 1, *size, dtype=T.dtype, device=T.device)
     return warp(ones, T).clamp(0.0, 1.0)
 
 
 def composite(rob_warp: torch.Tensor, mask: torch.Tensor, ego: torch.Tensor) -> torch.Tensor:
-    """Paper eq. 4: I_rob+ego = M_T * I_rob^warp + (1 - M_T) * I_ego."""
+    """Paper eq. (4) (= the composite of eq. (13), Appendix A): I_rob+ego = M_T * I_rob^warp + (1 - M_T) * I_ego."""
     return mask * rob_warp + (1.0 - mask) * ego
 
 
-def align_ego(ego: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
-    """Paper eq. 4b / Appendix eq. 15: I_ego^align = Warp(M_T * I_ego; T^-1), at the resolution of ``ego``.
+def inverse_align(ego: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
+    """Paper eq. (5) (= eq. (14), Appendix A): I_ego^align = Warp(M_T * I_ego; T^-1), at the resolution of ``ego``.
 
     ``T`` is the normalized robot-to-ego warp (B, 3, 3), predicted at any (fixed) model resolution.
     """
@@ -55,14 +59,8 @@ def pixel_matrices(T: torch.Tensor, height: int, width: int) -> dict[str, torch.
     """The two pixel-coordinate homographies for an image of ``height`` x ``width``, OpenCV forward convention.
 
     ``robot_to_ego``: ``cv2.warpPerspective(robot, H, (w, h))`` reproduces Warp(I_rob; T).
-    ``ego_to_robot``: ``cv2.warpPerspective(ego, H, (w, h))`` reproduces Warp(I_ego; T^-1) (eq. 15 without mask).
+    ``ego_to_robot``: ``cv2.warpPerspective(ego, H, (w, h))`` reproduces Warp(I_ego; T^-1) (paper eq. (5) without
+    the mask).
     """
     sample_pix = denormalize_homography(T, (height, width), (height, width))  # output pixel -> source pixel
     return {"robot_to_ego": torch.linalg.inv(sample_pix), "ego_to_robot": sample_pix}
-
-
-def normalized_from_pixel(H_ego_to_robot: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Inverse of ``pixel_matrices``: the normalized T for a pixel ego->robot forward homography (B, 3, 3)."""
-    from kornia.geometry.conversions import normalize_homography
-
-    return normalize_homography(H_ego_to_robot, (height, width), (height, width))
