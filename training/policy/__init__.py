@@ -8,7 +8,7 @@ from training.policy.checkpoint import Checkpoint, CheckpointError, load_checkpo
 from training.policy.config import CAMERAS, PolicyConfig, config_names, get_config
 from training.policy.flow import euler_integrate, flow_interpolate, flow_matching_loss, target_velocity
 from training.policy.model import PolicyModel
-from training.policy.stats import NormStats
+from training.policy.stats import NormStats, denormalize_actions, normalize_actions
 
 __all__ = [
     "CAMERAS",
@@ -18,11 +18,13 @@ __all__ = [
     "PolicyConfig",
     "PolicyModel",
     "config_names",
+    "denormalize_actions",
     "euler_integrate",
     "flow_interpolate",
     "flow_matching_loss",
     "get_config",
     "load_checkpoint",
+    "normalize_actions",
     "save_checkpoint",
     "target_velocity",
 ]

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from training.policy.config import PolicyConfig
@@ -64,8 +64,6 @@ def save_checkpoint(path: str | os.PathLike, model: PolicyModel, stats: NormStat
 
 def read_metadata(path: str | os.PathLike) -> dict[str, str]:
     """The safetensors header metadata (format, config, extra) without loading the weights."""
-    from safetensors import safe_open
-
     try:
         with safe_open(str(path), framework="pt") as f:
             return dict(f.metadata() or {})

@@ -22,7 +22,7 @@ class PolicyConfig:
     cameras: tuple[str, ...] = CAMERAS
     camera_hw: tuple[int, int] = (240, 320)  # resolution the cameras deliver (observations must match)
     input_hw: tuple[int, int] = (96, 128)  # the image encoder's input; images are resized to it in the model
-    state_dim: int = ACTION_DIM  # q, the measured joint state (eq. 5 layout)
+    state_dim: int = ACTION_DIM  # q, the measured joint state (paper eq. (6) layout)
     # outputs
     action_dim: int = ACTION_DIM
     horizon: int = HORIZON
@@ -52,10 +52,6 @@ class PolicyConfig:
         if self.num_steps < 1 or self.horizon < 1:
             raise ValueError("num_steps and horizon must be >= 1")
 
-    @property
-    def prefix_len(self) -> int:
-        return len(self.cameras) * self.tokens_hw[0] * self.tokens_hw[1] + 2  # + instruction + state
-
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
@@ -67,9 +63,6 @@ class PolicyConfig:
         if unknown:
             raise ValueError(f"unknown policy config fields {sorted(unknown)}")
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
-
-    def replace(self, **changes) -> "PolicyConfig":
-        return dataclasses.replace(self, **changes)
 
 
 _CONFIGS: dict[str, PolicyConfig] = {

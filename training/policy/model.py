@@ -23,7 +23,7 @@ from torch import nn
 from training.policy.config import PolicyConfig
 from training.policy.encoders import ImageEncoder, InstructionEncoder, StateEncoder, sinusoidal_time_embedding
 from training.policy.flow import euler_integrate, flow_interpolate, flow_matching_loss, sample_flow_time
-from training.policy.stats import NormStats
+from training.policy.stats import NormStats, denormalize_actions, normalize_actions
 
 
 class Block(nn.Module):
@@ -96,7 +96,7 @@ class PolicyModel(nn.Module):
         if missing:
             raise KeyError(f"images: missing camera(s) {missing}; the policy needs {list(cfg.cameras)}")
         cams = [batch["images"][c].to(dev, non_blocking=True) for c in cfg.cameras]
-        q = (batch["q"].to(dev, torch.float32) - self.q_mean) / self.q_std
+        q = normalize_actions(batch["q"].to(dev, torch.float32), self.q_mean, self.q_std)
         x = torch.cat([self.images(cams), self.instruction(list(batch["instruction"]), dev), self.state(q)], dim=1)
         cache = []
         for blk in self.blocks:
@@ -116,8 +116,9 @@ class PolicyModel(nn.Module):
 
     # ------------------------------------------------------------------ training / inference
     def loss(self, batch: dict, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Flow-matching loss (``flow_matching_loss``) on one batch, actions normalised with the stored stats."""
-        x1 = (batch["actions"].to(self.device, torch.float32) - self.action_mean) / self.action_std
+        """Flow-matching loss (``flow_matching_loss``) on one batch, actions normalised with the stored stats
+        (paper eq. (23), Appendix A)."""
+        x1 = normalize_actions(batch["actions"].to(self.device, torch.float32), self.action_mean, self.action_std)
         b = x1.shape[0]
         x0 = torch.randn(x1.shape, generator=generator, device=generator.device if generator else self.device)
         x0 = x0.to(self.device)
@@ -138,7 +139,7 @@ class PolicyModel(nn.Module):
             noise = torch.randn((b, cfg.horizon, cfg.action_dim), generator=generator, device=gdev)
         x0 = noise.to(self.device, torch.float32)
         x1 = euler_integrate(lambda x, t: self.velocity(x, t, cache), x0, num_steps or cfg.num_steps)
-        return x1 * self.action_std + self.action_mean
+        return denormalize_actions(x1, self.action_mean, self.action_std)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -1,5 +1,6 @@
-"""Normalisation statistics of the joint state q and the actions (stored in the model as buffers, so in every
-checkpoint). The model sees (x - mean) / std and returns actions in robot units."""
+"""Action normalisation (paper eq. (23), Appendix A) and its statistics for the joint state q and the actions
+(stored in the model as buffers, so in every checkpoint). The model sees (x - mean) / std and returns actions in
+robot units."""
 
 from __future__ import annotations
 
@@ -10,6 +11,17 @@ import numpy as np
 from shared.action_layout import ACTION_DIM, LOWER, UPPER
 
 MIN_STD = 1e-2  # a channel that never moves in the data is not blown up by 1/std
+
+
+def normalize_actions(a, mean, std):
+    """Paper eq. (23), Appendix A: A_hat = (A - mu) / sigma, per channel (element-wise; numpy arrays or tensors
+    that broadcast over the last axis). The policy normalises its state input q the same way."""
+    return (a - mean) / std
+
+
+def denormalize_actions(a_hat, mean, std):
+    """The inverse of paper eq. (23), Appendix A: A = A_hat * sigma + mu (policy outputs back to robot units)."""
+    return a_hat * std + mean
 
 
 @dataclass(frozen=True)
