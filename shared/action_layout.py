@@ -1,4 +1,4 @@
-"""The shared robot-native action space (paper eq. 5), defined once.
+"""The shared robot-native action space A_t (paper eq. (6), Sec. III-B), defined once.
 
 A_t = [left_arm(6), left_hand(6), right_arm(6), right_hand(6)] in R^24.
 

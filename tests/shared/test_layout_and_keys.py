@@ -1,4 +1,4 @@
-"""Action layout (eq. 5) and key expressions."""
+"""Action layout (paper eq. (6)) and key expressions."""
 
 from __future__ import annotations
 
