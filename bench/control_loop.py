@@ -30,9 +30,9 @@ import numpy as np  # noqa: E402
 
 from services.robot_sim.config import SimConfig  # noqa: E402
 from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: E402
-from services.robot_sim.node import BusSink  # noqa: E402
-from services.robot_sim.runtime import DeadlineScheduler, RobotRuntime, RuntimeConfig  # noqa: E402
-from services.robot_sim.runtime.frames import FrameGrabber  # noqa: E402
+from robot_runtime.node import BusSink  # noqa: E402
+from robot_runtime import DeadlineScheduler, RobotRuntime, RuntimeConfig  # noqa: E402
+from robot_runtime.frames import FrameGrabber  # noqa: E402
 from shared import action_layout as al  # noqa: E402
 from shared.bus import BusSettings, open_session  # noqa: E402
 from shared.keys import Keys  # noqa: E402

@@ -1,26 +1,42 @@
-"""The robot runtime, generic over ``shared.hal.RobotInterface``: chunk executor with overlap blending (eq. 17),
-source mux (policy / teleop takeover), safety layer and watchdog, deadline scheduler, off-thread camera grabber.
+"""The robot runtime, generic over ``shared.hal.RobotInterface``: one package every robot service reuses (the MuJoCo
+emulator ``services.robot_sim`` and a real Piper + Revo2 driver alike; services never import each other).
 
-Nothing here imports zenoh: ``services.robot_sim.node`` is the thin bus adapter. A real robot driver reuses all of it.
+Chunk executor with overlap blending (paper eq. (19), Appendix A), source mux (policy / teleop takeover), safety
+layer and watchdog, deadline scheduler, off-thread camera grabber, episode requests (``shared.hal.EpisodicRobot``
+backends only). Nothing here imports zenoh except ``robot_runtime.node``, the thin bus adapter (``BusSink``,
+``run_node``); nothing imports ``services``, mujoco, torch or fastapi.
+
+    with MyDriver(...) as robot, open_session(BusSettings()) as session:
+        run_node(robot, session, Keys.from_env(), RuntimeConfig(robot_id="robot0", source="piper_driver/robot0"),
+                 service="piper_driver", camera_hz=30.0, stop=stop)
 """
 
-from services.robot_sim.runtime.blending import blend_chunks, overlap_steps
-from services.robot_sim.runtime.executor import ChunkExecutor, SubmitResult
-from services.robot_sim.runtime.mux import SourceMux, TakeoverDecision
-from services.robot_sim.runtime.runtime import RobotRuntime, RuntimeConfig
-from services.robot_sim.runtime.safety import SafetyLayer, Watchdog
-from services.robot_sim.runtime.scheduler import DeadlineScheduler
+from robot_runtime.blending import blend_chunks, overlap_steps
+from robot_runtime.config import RuntimeConfig, Sink
+from robot_runtime.episode import EpisodeRequest, parse_request
+from robot_runtime.executor import ChunkExecutor, SubmitResult
+from robot_runtime.frames import FrameGrabber
+from robot_runtime.mux import SourceMux, TakeoverDecision
+from robot_runtime.runtime import RobotRuntime
+from robot_runtime.safety import SafetyLayer, SafetyReport, Watchdog
+from robot_runtime.scheduler import DeadlineScheduler, TickStats
 
 __all__ = [
     "ChunkExecutor",
     "DeadlineScheduler",
+    "EpisodeRequest",
+    "FrameGrabber",
     "RobotRuntime",
     "RuntimeConfig",
     "SafetyLayer",
+    "SafetyReport",
+    "Sink",
     "SourceMux",
     "SubmitResult",
     "TakeoverDecision",
+    "TickStats",
     "Watchdog",
     "blend_chunks",
     "overlap_steps",
+    "parse_request",
 ]

@@ -1,4 +1,4 @@
-"""Streaming action-chunk blending (paper eq. 17)."""
+"""Streaming action-chunk blending (paper eq. (19), Appendix A)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 
 
 def overlap_steps(horizon: int, t: int, t_new: int) -> int:
-    """N_ov = H + t - t': how many steps a chunk predicted at ``t`` (horizon H) overlaps one arriving at ``t'``.
+    """N_ov = H + t - t': how many steps a chunk started at ``t`` (horizon H) overlaps one arriving at ``t'``.
 
     Zero when the old chunk is exhausted (t' >= t + H); requires t' >= t.
     """
@@ -16,7 +16,8 @@ def overlap_steps(horizon: int, t: int, t_new: int) -> int:
 
 
 def blend_chunks(old: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """Paper eq. 17: A_exec[t'+r] = (1 - eta_r) A_old[t'+r] + eta_r A_new[t'+r], eta_r = (r + 1) / (N_ov + 1).
+    """Paper eq. (19), Appendix A: A_exec[t'+r] = (1 - eta_r) A_old[t'+r] + eta_r A_new[t'+r],
+    eta_r = (r + 1) / (N_ov + 1).
 
     ``old`` and ``new`` are the (N_ov, D) slices of the active and the new chunk over the overlap window, both
     starting at t' (r = 0 .. N_ov - 1). Returns the (N_ov, D) executed actions (float64). The weight on the new

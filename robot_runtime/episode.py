@@ -1,22 +1,41 @@
-"""Episode requests (reset / status), run on the control thread between two ticks.
+"""Episode requests (reset / status), parsed and validated here; ``RobotRuntime`` runs them on the control thread.
 
-    {"op": "reset", "task": "<name>" | None, "seed": int | None} -> {"ok": True, "instruction", "tick", ...}
-    {"op": "status"}                                             -> {"score", "success", "instruction", ...}
+    {"op": "reset", "task": "<name>" | None, "seed": int | None} -> {"ok": True, "reset": {...}, "instruction", ...}
+    {"op": "status"}                                             -> {"ok": True, "score", "success", "instruction", ...}
 
-Backends that are episodic (the simulator) implement ``reset(task=None, seed=None) -> dict`` and
-``task_status() -> dict``; a real robot that lacks them answers with a clear error.
+Only a ``shared.hal.EpisodicRobot`` (the simulator) can reset; any other robot answers a reset with an error.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from services.robot_sim.runtime.runtime import RobotRuntime
-
 OPS = ("reset", "status")
+
+
+@dataclass(frozen=True)
+class EpisodeRequest:
+    op: str  # one of OPS
+    task: str | None = None
+    seed: int | None = None
+
+
+def parse_request(req: dict) -> EpisodeRequest:
+    """Validate an episode request; ValueError naming the bad field."""
+    if not isinstance(req, dict):
+        raise ValueError(f"request: must be a mapping, got {type(req).__name__}")
+    op = req.get("op", "status")
+    if op not in OPS:
+        raise ValueError(f"op: unknown {op!r}; valid: {', '.join(OPS)}")
+    task, seed = req.get("task"), req.get("seed")
+    if task is not None and not isinstance(task, str):
+        raise ValueError(f"task: must be a string or null, got {type(task).__name__}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise ValueError(f"seed: must be an integer or null, got {seed!r}")
+    return EpisodeRequest(op, task, seed)
 
 
 def plain(v: Any) -> Any:
@@ -32,42 +51,3 @@ def plain(v: Any) -> Any:
     if v is None or isinstance(v, (bool, int, float, str, bytes)):
         return v
     return str(v)
-
-
-def _task_status(rt: "RobotRuntime") -> dict:
-    fn = getattr(rt.robot, "task_status", None)
-    if fn is None:
-        return {}
-    return plain(fn())
-
-
-def run_episode_op(rt: "RobotRuntime", req: dict) -> dict:
-    op = req.get("op", "status")
-    if op not in OPS:
-        raise ValueError(f"op: unknown {op!r}; valid: {', '.join(OPS)}")
-    if op == "reset":
-        task, seed = req.get("task"), req.get("seed")
-        if task is not None and not isinstance(task, str):
-            raise ValueError(f"task: must be a string or null, got {type(task).__name__}")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise ValueError(f"seed: must be an integer or null, got {seed!r}")
-        reset = getattr(rt.robot, "reset", None)
-        if reset is None:
-            raise RuntimeError(f"{type(rt.robot).__name__} is not episodic: it has no reset()")
-        info = reset(task=task, seed=seed)
-        d = rt.mux.force_release("episode reset")
-        if d is not None:
-            rt._decided(d)
-        rt.executor.clear()
-        rt.watchdog.forget()
-        rt._teleop = None
-        rt.sync_to_robot()
-        rt.episode_step, rt.mode = 0, "idle"
-        rt.counters["episode_resets"] += 1
-        out = {"ok": True, "reset": plain(info or {})}
-    else:
-        out = {"ok": True}
-    out.update(_task_status(rt))
-    out.update({"instruction": str(getattr(rt.robot, "instruction", "") or ""), "tick": rt.tick_index,
-                "step": rt.episode_step, "mode": rt.mode})
-    return out

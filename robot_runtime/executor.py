@@ -1,11 +1,13 @@
-"""Chunk executor: keeps the planned command for each future control tick, merging new chunks with eq. 17.
+"""Chunk executor: keeps the planned command for each future control tick, merging new chunks with paper eq. (19),
+Appendix A.
 
 Time is in control ticks. A chunk computed from the observation published at tick ``s`` (its ``obs_seq``) holds
 actions for ticks s+1, s+2, ... (the observation is published after tick s's command was sent, so the first
 command it can drive is the next one). When it is submitted before tick ``t_now`` runs, the steps for ticks
-before t_now are already in the past: they are skipped, not replayed (latency-aware start). The remaining steps
-overlap the active plan for N_ov = min(old remaining, new remaining) ticks -- eq. 17's H + t - t' when both are
-full chunks -- which are blended by ``blend_chunks``; after the window the new chunk alone is executed.
+before t_now are already in the past: they are skipped, not replayed (latency-aware start). The plan in force
+started at tick t with H steps; the new chunk arrives at t' = t_now and overlaps it for
+N_ov = ``overlap_steps(H, t, t')`` = H + t - t' ticks (capped at the new chunk's remaining steps), which are
+blended by ``blend_chunks``; after the window the new chunk alone is executed.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.robot_sim.runtime.blending import blend_chunks
+from robot_runtime.blending import blend_chunks, overlap_steps
 
 
 @dataclass(frozen=True)
@@ -50,14 +52,14 @@ class ChunkExecutor:
             return SubmitResult(False, skipped=skipped,
                                 reason=f"stale: all {actions.shape[0]} steps are in the past ({skipped} ticks late)")
         new = actions[skipped:]
-        old = self._remaining(t_now)
-        n_ov = 0 if old is None else min(len(old), len(new))
+        merged = new.copy()
+        n_ov = 0
+        if self._plan is not None:
+            # a longer old plan than the new chunk: the tail beyond the new chunk is dropped (the new one wins)
+            n_ov = min(overlap_steps(len(self._plan), self._start, t_now), len(new))
         if n_ov:
-            merged = new.copy()
+            old = self._plan[t_now - self._start:]
             merged[:n_ov] = blend_chunks(old[:n_ov], new[:n_ov])
-            # a longer old plan than the new chunk: the tail beyond the new chunk is dropped (new one wins)
-        else:
-            merged = new.copy()
         self._roll_active(t_now)
         self._plan, self._start = merged, t_now
         if self.active_seq is None or n_ov == 0:
@@ -77,16 +79,6 @@ class ChunkExecutor:
         if 0 <= i < len(self._plan):
             return self._plan[i].copy()
         return None
-
-    def remaining(self, tick: int) -> int:
-        r = self._remaining(tick)
-        return 0 if r is None else len(r)
-
-    def _remaining(self, tick: int) -> np.ndarray | None:
-        if self._plan is None:
-            return None
-        i = max(0, tick - self._start)
-        return self._plan[i:] if i < len(self._plan) else None
 
     def _roll_active(self, tick: int) -> None:
         """After the overlap window the new chunk becomes the active one."""

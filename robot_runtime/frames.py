@@ -9,10 +9,11 @@ import time
 
 import numpy as np
 
-from services.robot_sim.runtime.scheduler import DeadlineScheduler, TickStats
+from robot_runtime.scheduler import DeadlineScheduler, TickStats
 from shared.hal import RobotInterface
+from shared.kit import RateLimitedLog
 
-log = logging.getLogger("ew2d.robot_sim.frames")
+log = logging.getLogger("ew2d.robot_runtime.frames")
 
 
 class FrameGrabber:
@@ -24,7 +25,7 @@ class FrameGrabber:
         self._frames: dict[str, np.ndarray] = {}
         self._stamp = 0.0
         self._stop = threading.Event()
-        self.errors = 0
+        self._log_error = RateLimitedLog(log)
         self.stats = TickStats(keep=10_000)
         self._thread: threading.Thread | None = None
 
@@ -32,12 +33,15 @@ class FrameGrabber:
         try:
             frames = self.robot.read_cameras()
         except Exception as e:  # a renderer hiccup must not kill the grabber
-            self.errors += 1
-            if self.errors <= 5 or self.errors % 100 == 0:
-                log.warning("read_cameras failed (%d so far): %r", self.errors, e)
+            self._log_error(logging.WARNING, "read_cameras failed: %r", e)
             return
         with self._lock:
             self._frames, self._stamp = frames, time.monotonic()
+
+    @property
+    def errors(self) -> int:
+        """``read_cameras`` failures so far."""
+        return self._log_error.count
 
     def latest(self) -> tuple[dict[str, np.ndarray], float]:
         with self._lock:

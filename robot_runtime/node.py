@@ -1,10 +1,11 @@
-"""Zenoh adapter of the robot runtime (thin: no control logic here).
+"""Zenoh adapter of the robot runtime (thin: no control logic here), shared by every robot service.
 
 Subscribes ``{prefix}/robot/{id}/chunk`` (ActionChunk), ``.../cmd/teleop`` (JointCommand) and ``.../takeover``
 (TakeoverEvent) into the runtime's inbox; publishes ``.../obs`` (Observation, every control tick), ``.../status``
 (RobotStatus) and the takeover decisions on ``.../takeover``; serves ``.../episode`` (reset / status); holds the
-liveliness token ``{prefix}/alive/robot_sim/{id}``. Encoding and publishing run on their own thread (latest-only
-for observations), so the control tick never waits on the bus; rendering runs on the frame-grabber thread.
+liveliness token ``{prefix}/alive/{service}/{id}`` (``robot_sim``, ``piper_driver``, ...). Encoding and
+publishing run on their own thread (latest-only for observations), so the control tick never waits on the bus;
+rendering (or camera reads) run on the frame-grabber thread.
 """
 
 from __future__ import annotations
@@ -17,15 +18,17 @@ from typing import Callable
 
 import zenoh
 
-from services.robot_sim.runtime import DeadlineScheduler, RobotRuntime, RuntimeConfig
-from services.robot_sim.runtime.frames import FrameGrabber
-from services.robot_sim.runtime.scheduler import TickStats
+from robot_runtime.config import RuntimeConfig
+from robot_runtime.frames import FrameGrabber
+from robot_runtime.runtime import RobotRuntime
+from robot_runtime.scheduler import DeadlineScheduler, TickStats
 from shared.bus import Publisher, Subscriber, declare_alive, serve
 from shared.hal import RobotInterface
 from shared.keys import Keys
+from shared.kit import RateLimitedLog
 from shared.messages import ActionChunk, JointCommand, Observation, RobotStatus, TakeoverEvent
 
-log = logging.getLogger("ew2d.robot_sim.node")
+log = logging.getLogger("ew2d.robot_runtime.node")
 
 
 class BusSink:
@@ -44,7 +47,7 @@ class BusSink:
         self._events: deque[TakeoverEvent] = deque(maxlen=256)
         self._closing = False
         self.dropped_obs = 0  # observations replaced before the thread could publish them
-        self.errors = 0
+        self._log_error = RateLimitedLog(log)
         self._thread = threading.Thread(target=self._run, name="bus-sink", daemon=True)
         self._thread.start()
 
@@ -80,9 +83,12 @@ class BusSink:
                 try:
                     pub.put(msg)
                 except Exception as e:  # a publish failure is logged, never fatal
-                    self.errors += 1
-                    if self.errors <= 5 or self.errors % 100 == 0:
-                        log.warning("publish on %s failed (%d so far): %r", pub.key, self.errors, e)
+                    self._log_error(logging.WARNING, "publish on %s failed: %r", pub.key, e)
+
+    @property
+    def errors(self) -> int:
+        """Failed publishes so far."""
+        return self._log_error.count
 
     def close(self) -> None:
         with self._cv:
@@ -94,16 +100,19 @@ class BusSink:
 
 
 def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: RuntimeConfig, *,
-             camera_hz: float, stop: threading.Event, image_format: str = "jpeg", jpeg_quality: int = 90,
-             episode_timeout_s: float = 30.0, realtime_priority: int = 0, gil_switch_interval_s: float = 0.0,
-             on_ready: Callable[[], None] | None = None) -> TickStats:
+             camera_hz: float, stop: threading.Event, service: str | None = None, image_format: str = "jpeg",
+             jpeg_quality: int = 90, episode_timeout_s: float = 30.0, realtime_priority: int = 0,
+             gil_switch_interval_s: float = 0.0, on_ready: Callable[[], None] | None = None) -> TickStats:
     """Run the robot runtime on the bus until ``stop`` is set; returns the control loop's tick statistics.
 
-    The control loop runs on its own thread (under SCHED_FIFO when ``realtime_priority`` > 0 and permitted);
+    ``service`` names the liveliness token ``alive/{service}/{robot_id}`` (``"robot_sim"``, ``"piper_driver"``);
+    when None it is the service part of ``config.source`` (``"robot_sim/robot0"`` -> ``"robot_sim"``). The
+    control loop runs on its own thread (under SCHED_FIFO when ``realtime_priority`` > 0 and permitted);
     ``gil_switch_interval_s`` > 0 shortens the interpreter's switch interval so the control thread waits less for
     the GIL held by the render / publish threads.
     """
     rid = config.robot_id
+    service = service or config.source.split("/", 1)[0]
     if gil_switch_interval_s > 0:
         sys.setswitchinterval(gil_switch_interval_s)
     sink = BusSink(session, keys, rid, image_format, jpeg_quality)
@@ -130,14 +139,14 @@ def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: 
             Subscriber(session, keys.robot_teleop_cmd(rid), JointCommand, lambda m, k: runtime.submit_teleop(m)),
             Subscriber(session, keys.robot_takeover(rid), TakeoverEvent, lambda m, k: runtime.submit_takeover(m))]
     queryable = serve(session, keys.robot_episode(rid), on_episode)
-    token = declare_alive(session, keys, "robot_sim", rid)
+    token = declare_alive(session, keys, service, rid)
     try:
         if grabber:
             grabber.start()
             for _ in range(200):  # the first observation should carry images: wait for the first frames
                 if grabber.latest()[0] or stop.wait(0.05):
                     break
-        log.info("robot %s: %.1f Hz control, cameras %s at %.1f Hz", rid, 1 / config.control_dt,
+        log.info("%s robot %s: %.1f Hz control, cameras %s at %.1f Hz", service, rid, 1 / config.control_dt,
                  ",".join(robot.camera_names()) if grabber else "off", camera_hz if grabber else 0.0)
         control = threading.Thread(target=sched.run, name="control-loop", daemon=True)
         control.start()

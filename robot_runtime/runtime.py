@@ -8,7 +8,8 @@ from the latest frames the grabber rendered off this thread) and, every few tick
 
 Messages come in through ``submit_*`` (thread-safe; called from bus callbacks) and go out through ``sink``; the
 runtime never touches the transport. Observation ``header.seq`` is the global tick; ``step`` counts ticks since
-the last episode reset.
+the last episode reset. Episode requests (``submit_episode``) run ``reset_episode`` / ``episode_status`` between
+two ticks; only a ``shared.hal.EpisodicRobot`` can reset, any other robot answers with an error.
 """
 
 from __future__ import annotations
@@ -17,46 +18,21 @@ import logging
 import time
 from collections import OrderedDict
 from concurrent.futures import Future
-from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable
 
 import numpy as np
 
-from services.robot_sim.runtime.episode import run_episode_op
-from services.robot_sim.runtime.executor import ChunkExecutor
-from services.robot_sim.runtime.inbox import Inbox
-from services.robot_sim.runtime.mux import SourceMux, TakeoverDecision
-from services.robot_sim.runtime.safety import SafetyLayer, Watchdog
-from shared import action_layout as al
-from shared.hal import RobotInterface
+from robot_runtime.config import COUNTERS, RuntimeConfig, Sink
+from robot_runtime.episode import parse_request, plain
+from robot_runtime.executor import ChunkExecutor
+from robot_runtime.inbox import Inbox
+from robot_runtime.mux import SourceMux, TakeoverDecision
+from robot_runtime.safety import SafetyLayer, Watchdog
+from shared.hal import EpisodicRobot, RobotInterface
+from shared.kit import RateLimitedLog
 from shared.messages import ActionChunk, JointCommand, Observation, RobotStatus, SafetyFlags, TakeoverEvent
 
-log = logging.getLogger("ew2d.robot_sim.runtime")
-COUNTERS = ("ticks", "tick_errors", "send_errors", "chunks_received", "chunks_accepted", "chunks_rejected",
-            "chunks_ignored_teleop", "chunk_steps_skipped", "chunk_steps_blended", "chunk_obs_unknown",
-            "teleop_received", "teleop_ignored", "takeover_engaged", "takeover_rejected", "takeover_released",
-            "takeover_ignored", "wrong_robot", "watchdog_holds", "safe_stops", "episode_resets", "inputs_superseded")
-
-
-@dataclass(frozen=True)
-class RuntimeConfig:
-    robot_id: str = "robot0"
-    control_dt: float = al.CONTROL_DT
-    hold_after_s: float = 0.1  # no fresh command this long -> hold the last safe command
-    stop_after_s: float = 1.0  # ... this long -> safe stop (relax to the measured pose and stay)
-    rate_scale: float = 1.0  # per-step rate limit = rate_scale * max_rate * dt
-    status_every: int = 3  # publish RobotStatus every N ticks (flags OR-ed over them), and on every mode change
-    takeover_arm_tolerance: float = 0.35
-    takeover_hand_tolerance: float = 0.35
-    preview_window_s: float = 0.5  # a teleop command this recent counts as the operator's preview at a request
-    obs_history: int = 512  # published observations remembered for latency-aware chunk starts
-    source: str = "robot_sim"
-
-
-class Sink(Protocol):
-    def observation(self, msg: Observation) -> None: ...
-    def status(self, msg: RobotStatus) -> None: ...
-    def takeover(self, msg: TakeoverEvent) -> None: ...
+log = logging.getLogger("ew2d.robot_runtime")
 
 
 class RobotRuntime:
@@ -80,7 +56,7 @@ class RobotRuntime:
         self._stop_target: np.ndarray | None = None
         self._flags = SafetyFlags()
         self._last_status_mode = ""
-        self._err_logged = 0
+        self._log_tick_error, self._log_rejected = RateLimitedLog(log), RateLimitedLog(log)
         self.last_sent: np.ndarray | None = None
         self.extra_counters: Callable[[], dict[str, int]] = dict  # the adapter's own counters, for the status
         self.sync_to_robot()
@@ -115,9 +91,7 @@ class RobotRuntime:
         except Exception as e:
             self.counters["tick_errors"] += 1
             self.tick_index += 1
-            self._err_logged += 1
-            if self._err_logged <= 5 or self._err_logged % 100 == 0:
-                log.exception("tick %d failed (%d errors so far): %r", self.tick_index, self._err_logged, e)
+            self._log_tick_error(logging.ERROR, "tick %d failed: %r", self.tick_index - 1, e, exc_info=True)
 
     def tick(self) -> None:
         now, k = self.clock(), self.tick_index
@@ -206,8 +180,8 @@ class RobotRuntime:
 
     def _reject_chunk(self, chunk: ActionChunk, reason: str) -> None:
         self.counters["chunks_rejected"] += 1
-        if self.counters["chunks_rejected"] <= 5 or self.counters["chunks_rejected"] % 100 == 0:
-            log.warning("chunk seq %d from %r rejected: %s", chunk.header.seq, chunk.header.source, reason)
+        self._log_rejected(logging.WARNING, "chunk seq %d from %r rejected: %s", chunk.header.seq,
+                           chunk.header.source, reason)
 
     def _first_tick(self, chunk: ActionChunk, k: int) -> int:
         """The tick the chunk's step 0 was meant for: one after the observation it was computed from."""
@@ -260,13 +234,44 @@ class RobotRuntime:
                                                 robot_id=self.cfg.robot_id, kind=d.kind, reason=d.reason,
                                                 operator_id=d.operator_id))
 
+    # ---- episodes (control thread; other threads go through ``submit_episode``)
     def _episode(self, req: dict, fut: Future) -> None:
         try:
-            reply = run_episode_op(self, req)
+            r = parse_request(req)
+            reply = {"ok": True, **({"reset": self.reset_episode(r.task, r.seed)} if r.op == "reset" else {}),
+                     **self.episode_status()}
         except Exception as e:
             fut.set_exception(e)
         else:
             fut.set_result(reply)
+
+    def reset_episode(self, task: str | None = None, seed: int | None = None) -> dict:
+        """Reset the robot's episode, release a takeover, drop the plan and restart the step count; the
+        backend's episode info. RuntimeError for a robot that is not a ``shared.hal.EpisodicRobot``."""
+        if not isinstance(self.robot, EpisodicRobot):
+            raise RuntimeError(f"{type(self.robot).__name__} is not episodic (not a shared.hal.EpisodicRobot): "
+                               "it cannot reset")
+        info = self.robot.reset(task=task, seed=seed)
+        d = self.mux.force_release("episode reset")
+        if d is not None:
+            self._decided(d)
+        self.executor.clear()
+        self.watchdog.forget()
+        self._teleop = None
+        self.sync_to_robot()
+        self.episode_step, self.mode = 0, "idle"
+        self.counters["episode_resets"] += 1
+        return plain(info or {})
+
+    def episode_status(self) -> dict:
+        """The task status (episodic robots only), the instruction, the tick, the episode step and the mode."""
+        out = plain(self.robot.task_status()) if isinstance(self.robot, EpisodicRobot) else {}
+        return {**out, "instruction": self.instruction, "tick": self.tick_index, "step": self.episode_step,
+                "mode": self.mode}
+
+    @property
+    def instruction(self) -> str:
+        return str(self.robot.instruction or "") if isinstance(self.robot, EpisodicRobot) else ""
 
     # ---- outputs
     def _publish_obs(self, k: int, state) -> None:
@@ -275,7 +280,7 @@ class RobotRuntime:
             seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, step=self.episode_step,
             q=np.asarray(state.q, np.float32), dq=np.asarray(state.dq, np.float32),
             last_command=np.asarray(sent, np.float32), images=self.frames(),
-            instruction=str(getattr(self.robot, "instruction", "") or "")[:1024], mode=self.mode)
+            instruction=self.instruction[:1024], mode=self.mode)
         self._obs_stamps[k] = msg.header.stamp_ns
         while len(self._obs_stamps) > self.cfg.obs_history:
             self._obs_stamps.popitem(last=False)

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-log = logging.getLogger("ew2d.robot_sim.scheduler")
+log = logging.getLogger("ew2d.robot_runtime.scheduler")
 
 
 def use_realtime_priority(priority: int) -> bool:

@@ -1,8 +1,10 @@
-"""Hardware-abstraction layer: the one interface the robot runtime sees.
+"""Hardware-abstraction layer: the interfaces the robot runtime (``robot_runtime``) sees.
 
-The MuJoCo emulator (``services.robot_sim``) implements it; a real Piper + Revo2 driver implements the same
-methods. Joint vectors use the shared action layout (``shared.action_layout``): 24 values, arms in rad, hands
-normalised to [0, 1]. Images are RGB uint8 (H, W, 3).
+``RobotInterface`` is what every backend implements: the MuJoCo emulator (``services.robot_sim``) and a real
+Piper + Revo2 driver alike. ``EpisodicRobot`` adds episodes (reset by task and seed, a score, a language
+instruction); only the simulator is one, and the runtime answers an episode reset on any other robot with an
+error. Joint vectors use the shared action layout (``shared.action_layout``, the action space A_t of paper
+eq. (6)): 24 values, arms in rad, hands normalised to [0, 1]. Images are RGB uint8 (H, W, 3).
 """
 
 from __future__ import annotations
@@ -105,3 +107,25 @@ class RobotInterface(ABC):
 
     def __exit__(self, *exc):
         self.close()
+
+
+class EpisodicRobot(RobotInterface):
+    """A ``RobotInterface`` with episodes: a task scene that a reset re-randomises and that scores progress.
+
+    A subclass rather than a mixin, so ``isinstance(robot, EpisodicRobot)`` also guarantees the whole HAL; the
+    runtime checks it instead of probing for methods. ``reset`` and ``task_status`` are called on the control
+    thread between two ticks; their replies must be plain data (the runtime converts numpy values).
+    """
+
+    @abstractmethod
+    def reset(self, task: str | None = None, seed: int | None = None) -> dict:
+        """Start a new episode (switching to ``task`` and re-seeding the scene when given); the episode info."""
+
+    @abstractmethod
+    def task_status(self) -> dict:
+        """Progress of the current episode: at least ``score`` and ``success``."""
+
+    @property
+    @abstractmethod
+    def instruction(self) -> str:
+        """The language instruction of the current task (carried on every observation)."""

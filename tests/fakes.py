@@ -1,6 +1,8 @@
-"""A minimal in-process RobotInterface for unit tests of runtime logic (robot_sim's own tests use MuJoCo).
+"""Minimal in-process HAL backends for unit tests of runtime logic (robot_sim's own tests use MuJoCo).
 
-First-order joint dynamics: each tick q moves a fraction ``alpha`` of the way to the last target.
+``FakeRobot`` is a plain ``RobotInterface`` (like a real driver: no episodes); ``FakeEpisodicRobot`` is an
+``EpisodicRobot`` (like the simulator). First-order joint dynamics: each tick q moves a fraction ``alpha`` of the
+way to the last target.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import time
 import numpy as np
 
 from shared import action_layout as al
-from shared.hal import RobotInterface, RobotState
+from shared.hal import EpisodicRobot, RobotInterface, RobotState
 
 
 class FakeRobot(RobotInterface):
@@ -50,3 +52,26 @@ class FakeRobot(RobotInterface):
         self.last = q_target.copy()
         self.sent.append(q_target.copy())
         return q_target
+
+
+class FakeEpisodicRobot(FakeRobot, EpisodicRobot):
+    """A FakeRobot with episodes: reset puts the arms back at rest; the score counts the commands sent."""
+
+    def __init__(self, *args, task: str = "reach", **kwargs):
+        super().__init__(*args, **kwargs)
+        self.task, self.seed, self.resets = task, 0, 0
+
+    def reset(self, task: str | None = None, seed: int | None = None) -> dict:
+        self.task = task or self.task
+        self.seed = self.seed if seed is None else seed
+        self.q, self.dq, self.last = al.REST.copy(), np.zeros(al.ACTION_DIM), al.REST.copy()
+        self.sent.clear()
+        self.resets += 1
+        return {"task": self.task, "seed": np.int64(self.seed), "instruction": self.instruction}
+
+    def task_status(self) -> dict:
+        return {"score": np.float32(len(self.sent)), "success": False, "seed": self.seed}
+
+    @property
+    def instruction(self) -> str:
+        return f"do the {self.task} task"

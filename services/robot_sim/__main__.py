@@ -12,7 +12,7 @@ import sys
 import threading
 from typing import Callable
 
-from services.robot_sim.node import run_node
+from robot_runtime.node import run_node
 from services.robot_sim.settings import RobotSimSettings, parse_args
 from shared.bus import BusSettings, open_session
 from shared.hal import RobotInterface

@@ -8,7 +8,8 @@ import numpy as np
 
 from shared import action_layout as al
 
-# Per-joint PD gains of eq. 16 for one arm (joint1..joint6) and one hand (six driven channels, per rad).
+# Per-joint gains of the MIT PD law (paper eq. (18), Appendix A) for one arm (joint1..joint6) and one hand (six
+# driven channels, per rad).
 ARM_KP = (80.0, 80.0, 80.0, 20.0, 20.0, 10.0)  # N m / rad
 ARM_KD = (6.0, 6.0, 3.5, 0.7, 0.7, 0.5)  # N m s / rad
 ARM_TORQUE_LIMIT = (20.0, 20.0, 20.0, 8.0, 8.0, 5.0)  # N m
@@ -35,7 +36,7 @@ class SimConfig:
     kp: tuple[float, ...] = field(default_factory=lambda: _per_channel(ARM_KP, HAND_KP))
     kd: tuple[float, ...] = field(default_factory=lambda: _per_channel(ARM_KD, HAND_KD))
     torque_limit: tuple[float, ...] = field(default_factory=lambda: _per_channel(ARM_TORQUE_LIMIT, HAND_TORQUE_LIMIT))
-    gravity_compensation: bool = True  # the arm firmware's gravity compensation (a passive force, not part of eq. 16)
+    gravity_compensation: bool = True  # the arm firmware's gravity compensation (a passive force, not part of eq. (18))
     render: bool = True
     gl_backend: str = "egl"  # "egl" | "osmesa"; falls back to the other one when it cannot start
     camera_fovy_deg: float = 42.5  # Intel RealSense D435 colour camera, vertical field of view

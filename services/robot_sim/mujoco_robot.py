@@ -1,4 +1,5 @@
-"""MuJoCo backend of the HAL: lockstep 30 Hz control, eq. 16 PD servos, headless cameras, task scoring.
+"""MuJoCo backend of the HAL (an ``EpisodicRobot``): lockstep 30 Hz control, PD servos (MIT PD law, paper eq. (18),
+Appendix A), headless cameras, task episodes and scoring.
 
 ``send_joint_target(q24)`` sets the PD targets (arm joints in rad; hand channels in [0, 1] mapped onto the
 Revo2 joint ranges, distal joints following through equality constraints) and advances physics by one control
@@ -15,7 +16,7 @@ import mujoco
 import numpy as np
 
 from shared import action_layout as al
-from shared.hal import RobotInterface, RobotState
+from shared.hal import EpisodicRobot, RobotState
 from services.robot_sim.config import SimConfig
 from services.robot_sim.model import names
 from services.robot_sim.model.scene import build_model
@@ -28,7 +29,7 @@ SETTLE_S = 0.3  # physics run after a reset so objects come to rest before the f
 
 
 def pd_torque(kp, kd, q_target, q, dq, limit=None) -> np.ndarray:
-    """Eq. 16 (Mixed Integrated Torque Control): tau = Kp (q_hat - q) - Kd dq, clipped to +-limit if given."""
+    """Paper eq. (18), Appendix A (MIT PD control): tau = Kp (q_hat - q) - Kd dq, clipped to +-limit if given."""
     tau = np.asarray(kp) * (np.asarray(q_target) - np.asarray(q)) - np.asarray(kd) * np.asarray(dq)
     return tau if limit is None else np.clip(tau, -np.asarray(limit), np.asarray(limit))
 
@@ -42,7 +43,7 @@ def from_joint_space(qj: np.ndarray) -> np.ndarray:
     return np.asarray(qj, float) / HAND_SCALE
 
 
-class MujocoRobot(RobotInterface):
+class MujocoRobot(EpisodicRobot):
     """The bimanual Piper + Revo2 emulator. ``MujocoRobot(SimConfig(...))``; use with ``with``."""
 
     def __init__(self, config: SimConfig | None = None):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.robot_sim.runtime import RobotRuntime, RuntimeConfig
+from robot_runtime import RobotRuntime, RuntimeConfig
 from shared import action_layout as al
 from shared.messages import ActionChunk, JointCommand, TakeoverEvent
 from tests.fakes import FakeRobot
@@ -34,8 +34,9 @@ class ManualClock:
         return self.t
 
 
-def make_runtime(**cfg) -> tuple[RobotRuntime, FakeRobot, ListSink, ManualClock]:
-    robot = FakeRobot("r1", alpha=1.0)
+def make_runtime(robot: FakeRobot | None = None, **cfg) -> tuple[RobotRuntime, FakeRobot, ListSink, ManualClock]:
+    """A runtime for robot ``r1`` (a connected FakeRobot that tracks each command exactly unless given)."""
+    robot = robot or FakeRobot("r1", alpha=1.0)
     robot.connect()
     sink, clock = ListSink(), ManualClock()
     rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1", **cfg), sink, clock=clock)

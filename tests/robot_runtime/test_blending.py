@@ -1,11 +1,12 @@
-"""Eq. 17 with hand-computed values (N_ov = 1, 3, 49) and the switch to the new chunk after the window."""
+"""Chunk blending, paper eq. (19), Appendix A: hand-computed values (N_ov = 1, 3, 49), the switch to the new chunk
+after the window, and N_ov = H + t - t' as the executor computes it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from services.robot_sim.runtime import ChunkExecutor, blend_chunks, overlap_steps
+from robot_runtime import ChunkExecutor, blend_chunks, overlap_steps
 
 
 def test_overlap_steps_is_h_plus_t_minus_t_prime():
@@ -73,3 +74,19 @@ def test_n_ov_3_executed_values_by_hand():
     ex.submit(np.array([[0.0], [8.0], [-4.0], [20.0], [30.0]]), 2, 2, seq=2)
     got = [float(ex.action_at(t)[0]) for t in range(2, 7)]
     assert got == pytest.approx([3.0, 6.0, -2.0, 20.0, 30.0])
+
+
+@pytest.mark.parametrize("h_old, t_new, h_new", [(50, 1, 50), (50, 47, 50), (50, 10, 20), (5, 5, 50), (5, 9, 3)])
+def test_the_executor_overlaps_by_overlap_steps(h_old, t_new, h_new):
+    # the plan in force started at t = 0 with H = h_old steps; the new chunk arrives at t' = t_new
+    ex = ChunkExecutor()
+    ex.submit(np.zeros((h_old, 1)), 0, 0, seq=1)
+    res = ex.submit(np.ones((h_new, 1)), t_new, t_new, seq=2)
+    assert res.n_overlap == min(overlap_steps(h_old, 0, t_new), h_new)
+
+
+def test_the_executor_refuses_a_chunk_before_the_plan_started():
+    ex = ChunkExecutor()
+    ex.submit(np.zeros((50, 1)), 10, 10, seq=1)
+    with pytest.raises(ValueError, match="before the active chunk time"):
+        ex.submit(np.ones((50, 1)), 5, 5, seq=2)

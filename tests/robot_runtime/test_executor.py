@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from services.robot_sim.runtime import ChunkExecutor
+from robot_runtime import ChunkExecutor
 from shared import action_layout as al
-from tests.robot_sim.runtime_helpers import chunk_for, make_runtime, ramp, run_ticks
+from tests.robot_runtime.helpers import chunk_for, make_runtime, ramp, run_ticks
 
 
 def _chunk(h=10, d=1):
@@ -23,10 +23,10 @@ def test_past_steps_are_skipped_not_replayed():
     assert res.accepted and res.skipped == 3 and res.n_overlap == 0
     assert ex.action_at(13)[0] == 3.0  # step 3 runs at tick 13: steps 0..2 (ticks 10..12) are gone
     assert ex.action_at(12) is None
-    assert ex.remaining(13) == 7
+    assert ex.action_at(19)[0] == 9.0 and ex.action_at(20) is None  # the 7 remaining steps, then exhausted
 
 
-def test_latency_and_blending_together_follow_eq17_with_t_prime_the_arrival_tick():
+def test_latency_and_blending_together_follow_eq19_with_t_prime_the_arrival_tick():
     ex = ChunkExecutor()
     ex.submit(np.zeros((50, 1)), 0, 0, seq=1)
     res = ex.submit(np.ones((50, 1)), first_tick=20, t_now=25, seq=2)  # computed for 20, arrives at 25

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.robot_sim.runtime import SourceMux
+from robot_runtime import SourceMux
 from shared import action_layout as al
-from tests.robot_sim.runtime_helpers import chunk_for, make_runtime, ramp, run_ticks, takeover, teleop
+from tests.robot_runtime.helpers import chunk_for, make_runtime, ramp, run_ticks, takeover, teleop
 
 
 def test_request_engages_and_only_the_holder_releases():

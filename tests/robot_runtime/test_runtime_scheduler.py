@@ -8,8 +8,8 @@ import threading
 import numpy as np
 import pytest
 
-from services.robot_sim.runtime import DeadlineScheduler
-from services.robot_sim.runtime.frames import FrameGrabber
+from robot_runtime import DeadlineScheduler
+from robot_runtime.frames import FrameGrabber
 from tests.fakes import FakeRobot
 
 

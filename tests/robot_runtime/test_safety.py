@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.robot_sim.runtime import SafetyLayer
+from robot_runtime import SafetyLayer
 from shared import action_layout as al
 from shared.hal import JointLimits
 from shared.messages import JointCommand
-from tests.robot_sim.runtime_helpers import DT, make_runtime, run_ticks, takeover
+from tests.robot_runtime.helpers import DT, make_runtime, run_ticks, takeover
 
 LIM = JointLimits.default()
 MAX_STEP = al.MAX_RATE * DT

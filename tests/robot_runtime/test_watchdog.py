@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.robot_sim.runtime import Watchdog
+from robot_runtime import Watchdog
 from shared import action_layout as al
-from tests.robot_sim.runtime_helpers import DT, chunk_for, make_runtime, ramp, run_ticks, takeover, teleop
+from tests.robot_runtime.helpers import DT, chunk_for, make_runtime, ramp, run_ticks, takeover, teleop
 
 HOLD, STOP = 0.2, 0.5
 

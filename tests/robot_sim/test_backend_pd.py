@@ -1,4 +1,5 @@
-"""MuJoCo HAL backend: eq. 16 PD law, torque limits, lockstep timing, layout of state, clipping, reset."""
+"""MuJoCo HAL backend: MIT PD law (paper eq. (18), Appendix A), torque limits, lockstep timing, layout of state,
+clipping, reset."""
 
 from __future__ import annotations
 
@@ -18,13 +19,13 @@ def robot():
 
 
 def test_pd_torque_hand_computed():
-    """Eq. 16: tau = Kp (q_hat - q) - Kd dq; 2 * 0.75 - 0.5 * 0.5 = 1.25, clipped to 1.0 by the limit."""
+    """Paper eq. (18): tau = Kp (q_hat - q) - Kd dq; 2 * 0.75 - 0.5 * 0.5 = 1.25, clipped to 1.0 by the limit."""
     assert pd_torque(2.0, 0.5, 1.0, 0.25, 0.5) == pytest.approx(1.25)
     np.testing.assert_allclose(pd_torque([2.0, 2.0], [0.5, 0.5], [1.0, -1.0], [0.25, 0.0], [0.5, 0.0], [1.0, 1.0]),
                                [1.0, -1.0])
 
 
-def test_actuator_forces_follow_eq16(robot):
+def test_actuator_forces_follow_eq18(robot):
     robot.reset(seed=3)
     rng = np.random.default_rng(0)
     cfg = robot.config

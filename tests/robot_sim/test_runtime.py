@@ -6,18 +6,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.robot_sim.runtime import RobotRuntime, RuntimeConfig
+from robot_runtime import RobotRuntime, RuntimeConfig
 from shared import action_layout as al
-from tests.robot_sim.runtime_helpers import ListSink, ManualClock, chunk_for, run_ticks, takeover
+from shared.hal import EpisodicRobot
+from tests.robot_runtime.helpers import ListSink, ManualClock, chunk_for, run_ticks, takeover
 
 mujoco = pytest.importorskip("mujoco")
+
+from services.robot_sim.config import SimConfig  # noqa: E402 (after the mujoco skip)
+from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: E402
 
 
 @pytest.fixture
 def sim():
-    from services.robot_sim.config import SimConfig
-    from services.robot_sim.mujoco_robot import MujocoRobot
-
     robot = MujocoRobot(SimConfig(robot_id="r1", render=False, cameras=()))
     with robot:
         sink, clock = ListSink(), ManualClock()
@@ -45,6 +46,7 @@ def test_observation_every_tick_and_a_chunk_is_tracked(sim):
 
 def test_episode_reset_releases_takeover_and_restarts_steps(sim):
     rt, robot, sink, clock = sim
+    assert isinstance(robot, EpisodicRobot)  # declared on the HAL: the runtime checks it, never probes
     rt.submit_takeover(takeover("request"))
     run_ticks(rt, clock, 5)
     assert rt.mux.holder == "op1"

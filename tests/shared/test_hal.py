@@ -1,4 +1,4 @@
-"""The HAL contract, exercised through the in-process FakeRobot."""
+"""The HAL contract, exercised through the in-process FakeRobot and FakeEpisodicRobot."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from shared import action_layout as al
-from shared.hal import RobotInterface
-from tests.fakes import FakeRobot
+from shared.hal import EpisodicRobot, RobotInterface
+from tests.fakes import FakeEpisodicRobot, FakeRobot
 
 
 def test_send_returns_what_was_really_sent_after_clipping():
@@ -47,3 +47,27 @@ def test_description_and_cameras():
 def test_the_interface_is_abstract():
     with pytest.raises(TypeError):
         RobotInterface()
+
+
+def test_episodes_are_a_declared_capability():
+    assert not isinstance(FakeRobot(), EpisodicRobot)
+    robot = FakeEpisodicRobot(task="stack")
+    assert isinstance(robot, EpisodicRobot) and isinstance(robot, RobotInterface)
+    with robot:
+        robot.send_joint_target(al.REST + 0.01)
+        assert robot.task_status()["score"] == 1
+        info = robot.reset(seed=3)
+        assert info["seed"] == 3 and info["instruction"] == robot.instruction == "do the stack task"
+        np.testing.assert_allclose(robot.read_state().q, al.REST)
+        assert robot.task_status()["score"] == 0
+
+
+def test_an_episodic_robot_must_implement_reset_status_and_instruction():
+    class Partial(FakeRobot, EpisodicRobot):
+        def reset(self, task=None, seed=None) -> dict:
+            return {}
+
+    with pytest.raises(TypeError, match="instruction|task_status"):
+        Partial()
+    with pytest.raises(TypeError):
+        EpisodicRobot()

@@ -52,7 +52,8 @@ def _camera(body, name: str, eye, target, up=(0, 0, 1), fovy: float = 42.5) -> N
 
 
 def _actuators(spec: mujoco.MjSpec, cfg: "SimConfig") -> None:
-    """Eq. 16 as position servos: force = kp (ctrl - q) - kd qdot, clipped to +-torque_limit."""
+    """The MIT PD law (paper eq. (18), Appendix A) as position servos: force = kp (ctrl - q) - kd qdot, clipped to
+    +-torque_limit."""
     joint_range = {}
     for side in al.SIDES:
         for f in PIPER:

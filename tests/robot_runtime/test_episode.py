@@ -1,0 +1,88 @@
+"""Episode requests through the runtime: only a ``shared.hal.EpisodicRobot`` resets (the capability is declared on
+the HAL, not probed); a reset releases a takeover, drops the plan and restarts the step count; bad requests name
+the field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_runtime import parse_request
+from shared import action_layout as al
+from tests.fakes import FakeEpisodicRobot, FakeRobot
+from tests.robot_runtime.helpers import chunk_for, make_runtime, ramp, run_ticks, takeover
+
+
+class DuckResetRobot(FakeRobot):
+    """Has reset / task_status methods but does not declare EpisodicRobot: still not episodic."""
+
+    def reset(self, task=None, seed=None) -> dict:
+        raise AssertionError("the runtime must not call reset() on a robot that is not an EpisodicRobot")
+
+    def task_status(self) -> dict:
+        raise AssertionError("the runtime must not call task_status() on a robot that is not an EpisodicRobot")
+
+
+def _ask(rt, clock, req):
+    fut = rt.submit_episode(req)
+    run_ticks(rt, clock, 1)
+    return fut
+
+
+@pytest.mark.parametrize("robot", [FakeRobot("r1", alpha=1.0), DuckResetRobot("r1", alpha=1.0)],
+                         ids=["plain", "duck-typed-reset"])
+def test_a_robot_that_is_not_episodic_answers_reset_with_a_clear_error(robot):
+    rt, robot, sink, clock = make_runtime(robot)
+    run_ticks(rt, clock, 2)
+    with pytest.raises(RuntimeError, match=rf"{type(robot).__name__} is not episodic"):
+        _ask(rt, clock, {"op": "reset", "seed": 1}).result(timeout=0)
+    rep = _ask(rt, clock, {"op": "status"}).result(timeout=0)
+    assert rep == {"ok": True, "instruction": "", "tick": 3, "step": 3, "mode": "idle"}  # before tick 3 runs
+    assert all(o.instruction == "" for o in sink.obs) and rt.counters["episode_resets"] == 0
+
+
+def test_reset_on_an_episodic_robot_releases_takeover_drops_the_plan_and_restarts_steps():
+    rt, robot, sink, clock = make_runtime(FakeEpisodicRobot("r1", alpha=1.0), status_every=1)
+    run_ticks(rt, clock, 2)
+    rt.submit_chunk(chunk_for(rt, sink, ramp(50, step=0.01)))
+    run_ticks(rt, clock, 3)
+    assert rt.mode == "policy" and rt.executor.active_seq == 1
+    rt.submit_takeover(takeover("request"))
+    run_ticks(rt, clock, 1)
+    assert rt.mux.holder == "op1"
+    rep = _ask(rt, clock, {"op": "reset", "task": "stack", "seed": 9}).result(timeout=0)
+    assert rep["ok"] and rep["reset"] == {"task": "stack", "seed": 9, "instruction": "do the stack task"}
+    assert type(rep["reset"]["seed"]) is int and type(rep["score"]) is float  # numpy values made plain
+    assert rep["instruction"] == "do the stack task" and rep["step"] == 0 and rep["mode"] == "idle"
+    assert [e.kind for e in sink.events] == ["engaged", "released"] and sink.events[-1].reason == "episode reset"
+    assert rt.mux.holder is None and rt.executor.active_seq is None and rt.counters["episode_resets"] == 1
+    np.testing.assert_allclose(robot.sent[-1], al.REST)  # restarts from the reset pose, not the old plan
+    assert sink.obs[-1].step == 0 and sink.obs[-1].instruction == "do the stack task"
+    rep = _ask(rt, clock, {"op": "status"}).result(timeout=0)
+    assert rep["score"] == 1.0 and rep["success"] is False and rep["seed"] == 9 and rep["step"] == 1
+
+
+def test_reset_episode_is_a_runtime_method():
+    rt, robot, sink, clock = make_runtime(FakeEpisodicRobot("r1", alpha=1.0))
+    run_ticks(rt, clock, 3)
+    assert rt.reset_episode(seed=5)["seed"] == 5 and robot.resets == 1 and rt.episode_step == 0
+    assert rt.episode_status()["seed"] == 5 and rt.instruction == "do the reach task"
+
+
+@pytest.mark.parametrize("req, field", [
+    ({"op": "jump"}, "op: unknown 'jump'; valid: reset, status"),
+    ({"op": "reset", "task": 3}, "task: must be a string or null"),
+    ({"op": "reset", "seed": "x"}, "seed: must be an integer or null"),
+    ({"op": "reset", "seed": True}, "seed: must be an integer or null"),
+])
+def test_bad_requests_name_the_field(req, field):
+    with pytest.raises(ValueError, match=field.replace("(", r"\(")):
+        parse_request(req)
+    rt, robot, sink, clock = make_runtime(FakeEpisodicRobot("r1", alpha=1.0))
+    with pytest.raises(ValueError, match="^" + field.split(";")[0]):
+        _ask(rt, clock, req).result(timeout=0)
+    assert robot.resets == 0
+
+
+def test_status_is_the_default_op():
+    assert parse_request({}).op == "status"
