@@ -10,7 +10,7 @@ import torch
 from training.geoformer.aligner import Aligner
 from training.geoformer.data import p_zoom, synthetic_world
 from training.geoformer.sl3 import sl3_exp
-from training.geoformer.warp import inverse_align, pixel_matrices, support_mask, warp, warp_with_mask
+from training.geoformer.warp import composite, inverse_align, pixel_matrices, support_mask, warp, warp_with_mask
 
 
 def scene(h, w, seed=0):
@@ -37,7 +37,19 @@ def test_eq5_inverse_align_of_a_one_pixel_shift_by_hand():
     assert torch.allclose(aligned[0, 0, 0], torch.arange(0.0, w), atol=1e-4)
 
 
-def test_eq2_identity_warp_and_full_support():
+def test_eq13_warp_with_mask_and_composite_of_a_one_pixel_shift_by_hand():
+    w = 9
+    rob = torch.arange(1.0, w + 1).expand(1, 1, 4, w).contiguous()
+    ego = torch.full_like(rob, 0.5)
+    T = torch.tensor([[[1.0, 0, 2 / (w - 1)], [0, 1, 0], [0, 0, 1]]])
+    rob_warp, mask = warp_with_mask(rob, T)
+    assert torch.allclose(mask[0, 0, 0], torch.tensor([1.0] * 8 + [0.0]), atol=1e-4)
+    # I_rob+ego = M_T * Warp(I_rob; T) + (1 - M_T) * I_ego: the robot's right neighbours, the ego where M_T = 0
+    out = composite(rob_warp, mask, ego)
+    assert torch.allclose(out[0, 0, 0], torch.tensor([2.0, 3, 4, 5, 6, 7, 8, 9, 0.5]), atol=1e-4)
+
+
+def test_eq13_identity_warp_has_full_support():
     img = torch.rand(2, 3, 24, 32)
     T = torch.eye(3).expand(2, 3, 3).contiguous()
     out, mask = warp_with_mask(img, T)

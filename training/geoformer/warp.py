@@ -1,6 +1,6 @@
-"""Differentiable homography warps with kornia: Warp(I; T) (paper eq. (2), Appendix eq. (11)), the valid-support
-mask and the composite (paper eq. (4), Appendix eq. (13)) and the inverse alignment of ego frames (paper eq. (5),
-Appendix eq. (14)).
+"""Differentiable homography warps with kornia: Warp(I; T) (paper eq. (2) = eq. (11), Appendix A), the valid-support
+mask and the composite (paper eq. (4) and eq. (13), Appendix A) and the inverse alignment of ego frames (paper
+eq. (5) = eq. (14), Appendix A).
 
 Convention (ST-GAN's): ``Warp(I; T)`` samples ``I`` at ``T x`` for every output position ``x``, with ``x`` in
 normalized, corner-aligned coordinates ([-1, 1], pixel centres of the first/last column at -1/+1; kornia's
@@ -17,8 +17,8 @@ from kornia.geometry.transform import homography_warp
 
 
 def warp(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
-    """Paper eq. (2), Appendix eq. (11): Warp(I; T), bilinear sampling of ``img`` (B, C, H, W) at ``T x``; outside
-    the support is zero-padded. In the cascade ``T = T_{p_{n-1}}`` and ``I = I_rob``."""
+    """Paper eq. (2) (= eq. (11), Appendix A): Warp(I; T), bilinear sampling of ``img`` (B, C, H, W) at ``T x``;
+    outside the support is zero-padded. In the cascade ``T = T_{p_{n-1}}`` and ``I = I_rob``."""
     if img.ndim != 4 or T.shape != (img.shape[0], 3, 3):
         raise ValueError(f"warp wants img (B,C,H,W) and T (B,3,3), got {tuple(img.shape)} and {tuple(T.shape)}")
     dsize = tuple(img.shape[-2:]) if dsize is None else tuple(dsize)

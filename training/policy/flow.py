@@ -17,7 +17,7 @@ import torch
 
 
 def flow_interpolate(x0: torch.Tensor, x1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """The probability path x_t = t*x1 + (1-t)*x0 (Sec. III-B flow-matching objective; pi0 eq. for A^tau).
+    """The probability path x_t = t*x1 + (1-t)*x0 (Sec. III-B flow-matching objective; pi0's path for A^tau).
 
     ``t`` has shape (B,) and broadcasts over the chunk dimensions.
     """
