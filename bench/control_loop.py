@@ -22,17 +22,18 @@ import os
 import sys
 import threading
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout, whatever the installed packages
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 import numpy as np  # noqa: E402
 
+from robot_runtime import DeadlineScheduler, FrameGrabber, RobotRuntime, RuntimeConfig  # noqa: E402
+from robot_runtime.node import BusSink  # noqa: E402
 from services.robot_sim.config import SimConfig  # noqa: E402
 from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: E402
-from robot_runtime.node import BusSink  # noqa: E402
-from robot_runtime import DeadlineScheduler, RobotRuntime, RuntimeConfig  # noqa: E402
-from robot_runtime.frames import FrameGrabber  # noqa: E402
 from shared import action_layout as al  # noqa: E402
 from shared.bus import BusSettings, open_session  # noqa: E402
 from shared.keys import Keys  # noqa: E402

@@ -168,7 +168,8 @@ class RobotRuntime:
             self.counters["chunks_ignored_teleop"] += 1
             return
         if abs(chunk.dt - self.cfg.control_dt) > 0.01 * self.cfg.control_dt:
-            self._reject_chunk(chunk, f"dt {chunk.dt:.5f} s differs from the control period {self.cfg.control_dt:.5f} s")
+            self._reject_chunk(chunk, f"dt: {chunk.dt:.5f} s differs from the control period "
+                                      f"{self.cfg.control_dt:.5f} s")
             return
         res = self.executor.submit(chunk.actions, self._first_tick(chunk, k), k, chunk.header.seq)
         if not res.accepted:

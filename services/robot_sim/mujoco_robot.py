@@ -172,14 +172,6 @@ class MujocoRobot(EpisodicRobot):
             return float(self.data.time)
 
     @property
-    def step_count(self) -> int:
-        return self._step
-
-    @property
-    def seed(self) -> int:
-        return self._seed
-
-    @property
     def lock(self) -> threading.RLock:
         """Held while physics steps; take it to read ``model``/``data`` consistently (privileged access)."""
         return self._lock
