@@ -5,25 +5,26 @@
     POST /v1/homography/batch  multipart: images (1..max_batch), [robot_images: one shared or one per image],
                                [task], [model] -> {"results": [...]} in one batched forward pass
     POST /v1/align             multipart: image, [robot_image], [task], [model], [format png|jpeg] -> the aligned
-                               image (eq. 5 / eq. 14: Warp(M_T * I_ego; T^-1)) at the input's resolution
+                               image (paper eq. (5) = eq. (14), Appendix A: Warp(M_T * I_ego; T^-1)) at the input's resolution
     GET  /v1/models            the loaded models
     GET  /healthz, /metrics    liveness, Prometheus text (no auth)
 
 Every error is a 4xx/5xx JSON ``{"detail": "field: problem"}``. With ``api_key`` set, /v1/* needs
-``Authorization: Bearer <key>`` (or ``Api-Key <key>``).
+``Authorization: Bearer <key>`` (or ``Api-Key <key>``); /healthz reports the bus (connected | connecting | disabled).
 """
 
 from __future__ import annotations
 
-import hmac
 import time
+from typing import Callable
 
-from fastapi import Depends, FastAPI, File, Form, HTTPException, Request, Response, UploadFile
+from fastapi import APIRouter, Depends, FastAPI, File, Form, Request, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
 from services.alignment.engine import AlignmentEngine, RequestError
+from services.kit import api_key_dependency
 
 
 class BodyLimit:
@@ -59,8 +60,10 @@ class BodyLimit:
 
 
 def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_bytes: int = 32 << 20,
-               jpeg_quality: int = 90) -> FastAPI:
+               jpeg_quality: int = 90, bus_state: Callable[[], str] | None = None) -> FastAPI:
+    """The app; ``bus_state`` (e.g. ``BusConnection.state``) is reported by /healthz as ``"bus"``."""
     app = FastAPI(title="EgoWild2Dex alignment (GeoFormer)", version="1")
+    v1 = APIRouter(prefix="/v1", dependencies=[Depends(api_key_dependency(api_key))])
     registry = CollectorRegistry()
     requests = Counter("ew2d_align_requests", "HTTP requests", ["route", "status"], registry=registry)
     infer = Histogram("ew2d_align_inference_seconds", "GeoFormer inference time", ["route"], registry=registry,
@@ -88,13 +91,6 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
         loc = [str(x) for x in err.get("loc", []) if x not in ("body", "query")]
         return JSONResponse({"detail": f"{'.'.join(loc) or 'request'}: {err.get('msg', 'invalid')}"}, 422)
 
-    def auth(request: Request) -> None:
-        if not api_key:
-            return
-        scheme, _, token = request.headers.get("authorization", "").partition(" ")
-        if scheme.lower() not in ("bearer", "api-key") or not hmac.compare_digest(token.strip(), api_key):
-            raise HTTPException(401, detail="authorization: missing or wrong key (Authorization: Bearer <key>)")
-
     def read(upload: UploadFile | None, name: str):
         if upload is None:
             return None
@@ -102,18 +98,19 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
 
     @app.get("/healthz")
     def healthz() -> dict:
-        return {"status": "ok", "models": sorted(engine.models), "device": str(engine.device)}
+        return {"status": "ok", "models": sorted(engine.models), "device": str(engine.device),
+                "bus": bus_state() if bus_state is not None else "disabled"}
 
     @app.get("/metrics")
     def metrics() -> Response:
         return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
 
-    @app.get("/v1/models", dependencies=[Depends(auth)])
+    @v1.get("/models")
     def models() -> dict:
         return {"models": [s.describe() for s in engine.models.values()],
                 "default": next(iter(engine.models), None)}
 
-    @app.post("/v1/homography", dependencies=[Depends(auth)])
+    @v1.post("/homography")
     def homography(image: UploadFile = File(...), robot_image: UploadFile | None = File(None),
                    task: str | None = Form(None), model: str | None = Form(None)) -> dict:
         served = engine.get(model)
@@ -123,7 +120,7 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
         infer.labels("/v1/homography").observe(ms / 1e3)
         return engine.describe(served, T[0], ego, source, ms) | {"task": task}
 
-    @app.post("/v1/homography/batch", dependencies=[Depends(auth)])
+    @v1.post("/homography/batch")
     def homography_batch(images: list[UploadFile] = File(...), robot_images: list[UploadFile] | None = File(None),
                          task: str | None = Form(None), model: str | None = Form(None)) -> dict:
         served = engine.get(model)
@@ -142,7 +139,7 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
                    for i in range(len(egos))]
         return {"model_id": served.model_id, "batch_latency_ms": ms, "results": results}
 
-    @app.post("/v1/align", dependencies=[Depends(auth)])
+    @v1.post("/align")
     def align(image: UploadFile = File(...), robot_image: UploadFile | None = File(None),
               task: str | None = Form(None), model: str | None = Form(None),
               format: str = Form("png")) -> Response:  # noqa: A002
@@ -158,5 +155,6 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
                         headers={"X-Model-Id": served.model_id, "X-Latency-Ms": f"{ms:.3f}",
                                  "X-Coverage": f"{coverage:.4f}", "X-Robot-View": source})
 
+    app.include_router(v1)
     app.add_middleware(BodyLimit, limit=max_body_bytes)
     return app

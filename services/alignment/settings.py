@@ -1,43 +1,32 @@
-"""Process settings of the alignment service: env vars with the ``EW2D_ALIGN_`` prefix; ``__main__`` flags
-override them. Built once in ``__main__`` and passed down (tests build their own)."""
+"""Process settings of the alignment service: env vars ``EW2D_ALIGN_*`` and the matching flags (``--help``),
+generated from the fields by ``shared.kit.parse_settings``. Built once in ``__main__`` and passed down."""
 
 from __future__ import annotations
 
-import os
-import socket
 from pathlib import Path
-from typing import Annotated
 
-from pydantic import Field, field_validator
-from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from shared.kit import CommaList, Identifier, default_instance
 
 
 class AlignmentSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="EW2D_ALIGN_", extra="ignore")
 
-    host: str = "127.0.0.1"
-    port: int = Field(8010, ge=0, le=65535)  # 0 = any free port (printed in the READY line)
-    # checkpoints to serve: paths, or names looked up as <model_dir>/<name>.safetensors; the first is the default
-    checkpoint: Annotated[list[str], NoDecode] = Field(default_factory=list)
-    model_dir: Path = Path("models")
-    device: str = "auto"  # auto | cpu | cuda | cuda:N
-    fused: bool = True  # the fused inference path (same outputs as eager within 1e-4)
-    torch_threads: int = Field(0, ge=0, le=256)  # 0 = torch's default
-    api_key: str | None = None  # when set, /v1/* needs "Authorization: Bearer <key>" (or "Api-Key <key>")
-    max_body_bytes: int = Field(32 << 20, ge=1024)
-    max_image_side: int = Field(4096, ge=32)
-    max_batch: int = Field(16, ge=1, le=256)
-    jpeg_quality: int = Field(90, ge=1, le=100)
-    # a liveliness token ew2d/alive/alignment/{instance} on the bus (EW2D_ZENOH_*); HTTP keeps serving without one
-    zenoh: bool = True
-    instance: str = Field(default_factory=lambda: f"{socket.gethostname()}-{os.getpid()}"[:64],
-                          pattern=r"^[A-Za-z0-9_.\-]{1,64}$")
-
-    @field_validator("checkpoint", mode="before")
-    @classmethod
-    def _split(cls, v):
-        if v is None:
-            return []
-        if isinstance(v, str):
-            return [s.strip() for s in v.split(",") if s.strip()]
-        return list(v)
+    host: str = Field("127.0.0.1", description="HTTP bind address")
+    port: int = Field(8010, ge=0, le=65535, description="HTTP port (0 = any free port, printed in the READY line)")
+    checkpoint: CommaList = Field(default_factory=list, description="checkpoints to serve: paths, or names looked "
+                                  "up as <model_dir>/<name>.safetensors, comma-separated; the first is the default")
+    model_dir: Path = Field(Path("models"), description="folder where checkpoint names are looked up")
+    device: str = Field("auto", description="auto | cpu | cuda | cuda:N")
+    fused: bool = Field(True, description="the fused inference path (same outputs as eager within 1e-4)")
+    torch_threads: int = Field(0, ge=0, le=256, description="torch CPU threads (0 = torch's default)")
+    api_key: str | None = Field(None, description="require 'Authorization: Bearer <key>' (or Api-Key) on /v1/*")
+    max_body_bytes: int = Field(32 << 20, ge=1024, description="largest request body")
+    max_image_side: int = Field(4096, ge=32, description="largest image side accepted")
+    max_batch: int = Field(16, ge=1, le=256, description="most images in one batch request")
+    jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality of /v1/align?format=jpeg")
+    zenoh: bool = Field(True, description="a liveliness token ew2d/alive/alignment/{instance} on the bus "
+                        "(connects in the background; HTTP serves without it)")
+    instance: Identifier = Field(default_factory=default_instance, description="instance name on the bus")

@@ -32,8 +32,7 @@ def post(client, route, files, data=None):
 
 def test_health_and_models(client):
     health = client.get("/healthz").json()
-    assert {k: health[k] for k in ("status", "models", "device")} == {"status": "ok", "models": ["tiny-geo"],
-                                                                       "device": "cpu"}
+    assert health == {"status": "ok", "models": ["tiny-geo"], "device": "cpu", "bus": "disabled"}
     body = client.get("/v1/models").json()
     assert body["default"] == "tiny-geo"
     (m,) = body["models"]
