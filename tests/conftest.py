@@ -76,7 +76,9 @@ def spawn(module: str, *args: str, env: dict | None = None) -> subprocess.Popen:
 
 def wait_line(proc: subprocess.Popen, marker: str, timeout: float = 60.0) -> str:
     """The first stdout line containing ``marker``; RuntimeError when the process exits or ``timeout`` s pass."""
-    lines = _readers.setdefault(proc.pid, _Lines(proc))
+    lines = _readers.get(proc.pid)
+    if lines is None:  # a process not started by spawn(): one reader thread, made once
+        lines = _readers[proc.pid] = _Lines(proc)
     deadline = time.monotonic() + timeout
     while True:
         remaining = deadline - time.monotonic()

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from shared.bus import LatestSubscriber, Publisher
+from shared.kit import RateLimitedLog
 from shared.keys import Keys
 from shared.messages import ActionChunk, Observation
 from services.inference.host import PolicyHost
@@ -45,6 +46,7 @@ class ZenohNode:
         self._robots_lock = threading.Lock()
         self._stop = threading.Event()
         self.latest = LatestSubscriber(session, keys.robot_obs("*"), Observation)
+        self._log_bad, self._log_failed = RateLimitedLog(log), RateLimitedLog(log)
         host.metrics.zenoh_rejected.set_function(lambda: self.latest.stats.rejected)
         self._threads = [threading.Thread(target=self._loop, name=f"infer-zenoh-{i}", daemon=True)
                          for i in range(settings.workers)]
@@ -88,7 +90,7 @@ class ZenohNode:
             try:
                 self._serve(obs, key)
             except Exception as e:  # never let one message kill the worker
-                log.exception("zenoh worker failed on %s: %r", key, e)
+                self._log_failed(logging.ERROR, "zenoh worker failed on %s: %r", key, e, exc_info=True)
 
     def _serve(self, obs: Observation, key: str) -> None:
         arrived = self.latest.peek(key)
@@ -111,12 +113,12 @@ class ZenohNode:
             except ObservationError as e:
                 slot.errors += 1
                 slot.last_error = str(e)
-                log.warning("robot %s: bad observation: %s", robot_id, e)
+                self._log_bad(logging.WARNING, "robot %s: bad observation: %s", robot_id, e)
                 return
             except Exception as e:
                 slot.errors += 1
                 slot.last_error = f"{type(e).__name__}: {e}"
-                log.exception("robot %s: inference failed", robot_id)
+                self._log_failed(logging.ERROR, "robot %s: inference failed", robot_id, exc_info=True)
                 return
             slot.chunks += 1
             slot.last_step = obs.step

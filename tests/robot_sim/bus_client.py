@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import threading
-import time
 from contextlib import contextmanager
 
 from shared.bus import BusSettings, Subscriber, open_session
 from shared.keys import Keys
 from shared.messages import Observation, RobotStatus, TakeoverEvent
-from tests.conftest import free_port, spawn, stop, wait_line
+from tests.conftest import eventually, free_port, spawn, stop, wait_line
 
 KEYS = Keys()
 
@@ -23,7 +22,7 @@ def router_and_service(module: str, *flags: str):
     try:
         wait_line(router, "READY")
         env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": endpoint, "EW2D_ZENOH_MULTICAST": "false",
-               "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
+               "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl", "EW2D_ROBOT_PORT": "0"}
         proc = spawn(module, *flags, env=env)
         wait_line(proc, "READY", timeout=120)
         yield endpoint, proc
@@ -53,14 +52,13 @@ class Collector:
             lst.append(m)
 
     def wait(self, pred, timeout: float = 10.0, what: str = "condition"):
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < timeout:
+        """``pred(collector)`` under the lock, until truthy (returned) or ``timeout`` s (AssertionError)."""
+
+        def check():
             with self.lock:
-                got = pred(self)
-            if got:
-                return got
-            time.sleep(0.02)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                return pred(self)
+
+        return eventually(check, timeout, what, interval=0.02)
 
     def close(self):
         for s in self._subs:
