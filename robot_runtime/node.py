@@ -33,10 +33,11 @@ log = logging.getLogger("ew2d.robot_runtime.node")
 
 class BusSink:
     """The runtime's sink: hands messages to a publishing thread (observations and status latest-only, takeover
-    decisions all kept, in order)."""
+    decisions all kept, in order). ``on_status`` also sees each status, on the runtime's thread (keep it cheap)."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, robot_id: str, image_format: str = "jpeg",
-                 jpeg_quality: int = 90):
+                 jpeg_quality: int = 90, on_status: Callable[[RobotStatus], None] | None = None):
+        self._on_status = on_status
         self._obs_pub = Publisher(session, keys.robot_obs(robot_id), Observation, image_format=image_format,
                                   jpeg_quality=jpeg_quality)
         self._status_pub = Publisher(session, keys.robot_status(robot_id), RobotStatus)
@@ -58,6 +59,8 @@ class BusSink:
             self._cv.notify()
 
     def status(self, msg: RobotStatus) -> None:
+        if self._on_status is not None:
+            self._on_status(msg)
         with self._cv:
             self._status = msg
             self._cv.notify()
@@ -102,20 +105,22 @@ class BusSink:
 def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: RuntimeConfig, *,
              camera_hz: float, stop: threading.Event, service: str | None = None, image_format: str = "jpeg",
              jpeg_quality: int = 90, episode_timeout_s: float = 30.0, realtime_priority: int = 0,
-             gil_switch_interval_s: float = 0.0, on_ready: Callable[[], None] | None = None) -> TickStats:
+             gil_switch_interval_s: float = 0.0, on_ready: Callable[[], None] | None = None,
+             on_status: Callable[[RobotStatus], None] | None = None) -> TickStats:
     """Run the robot runtime on the bus until ``stop`` is set; returns the control loop's tick statistics.
 
     ``service`` names the liveliness token ``alive/{service}/{robot_id}`` (``"robot_sim"``, ``"piper_driver"``);
     when None it is the service part of ``config.source`` (``"robot_sim/robot0"`` -> ``"robot_sim"``). The
     control loop runs on its own thread (under SCHED_FIFO when ``realtime_priority`` > 0 and permitted);
     ``gil_switch_interval_s`` > 0 shortens the interpreter's switch interval so the control thread waits less for
-    the GIL held by the render / publish threads.
+    the GIL held by the render / publish threads. ``on_status`` sees every RobotStatus the runtime publishes
+    (a service's HTTP status route keeps the latest).
     """
     rid = config.robot_id
     service = service or config.source.split("/", 1)[0]
     if gil_switch_interval_s > 0:
         sys.setswitchinterval(gil_switch_interval_s)
-    sink = BusSink(session, keys, rid, image_format, jpeg_quality)
+    sink = BusSink(session, keys, rid, image_format, jpeg_quality, on_status=on_status)
     grabber = FrameGrabber(robot, camera_hz) if camera_hz > 0 and robot.camera_names() else None
     runtime = RobotRuntime(robot, config, sink, frames=(lambda: grabber.latest()[0]) if grabber else None)
     sched = DeadlineScheduler(config.control_dt, runtime.safe_tick, stop, realtime_priority=realtime_priority)

@@ -1,4 +1,5 @@
-"""Process settings of the robot_sim service: env vars ``EW2D_ROBOT_*`` and the matching command-line flags.
+"""Process settings of the robot_sim service: env vars ``EW2D_ROBOT_*`` and the matching command-line flags,
+generated from the fields by ``shared.kit.parse_settings``.
 
     python -m services.robot_sim --robot-id robot0 --task open_box --seed 0 --camera-hz 30 --hold-after-s 0.2
 
@@ -7,24 +8,24 @@ Flags win over env vars, env vars over the defaults. Built once in ``__main__`` 
 
 from __future__ import annotations
 
-import argparse
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
-from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from services.robot_sim.runtime import RuntimeConfig
+from robot_runtime import RuntimeConfig
+from shared.kit import CommaList, Identifier, parse_settings
 
 
 class RobotSimSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="EW2D_ROBOT_", extra="forbid")
 
-    robot_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")] = "robot0"
+    robot_id: Identifier = "robot0"
     task: str = "open_box"
     seed: int = 0
     image_height: Annotated[int, Field(ge=8, le=2048)] = 240
     image_width: Annotated[int, Field(ge=8, le=2048)] = 320
-    cameras: Annotated[list[str], NoDecode] = Field(default_factory=lambda: ["top", "wrist_left", "wrist_right"])
+    cameras: CommaList = Field(default_factory=lambda: ["top", "wrist_left", "wrist_right"])
     camera_hz: Annotated[float, Field(ge=0.0, le=120.0)] = 30.0  # 0: no images (state only)
     control_hz: Annotated[float, Field(gt=0.0, le=1000.0)] = 30.0
     physics_dt: Annotated[float, Field(gt=0.0)] | None = None  # None: the simulator's default
@@ -41,13 +42,11 @@ class RobotSimSettings(BaseSettings):
     episode_timeout_s: Annotated[float, Field(gt=0.0)] = 30.0
     realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10  # SCHED_FIFO for the control thread (0: off)
     gil_switch_interval_s: Annotated[float, Field(ge=0.0, le=0.1)] = 0.0005  # 0: keep Python's 5 ms
-
-    @field_validator("cameras", mode="before")
-    @classmethod
-    def _split(cls, v):
-        if isinstance(v, str):
-            v = [s.strip() for s in v.split(",") if s.strip()]
-        return v
+    # HTTP: /healthz (bus state, mode, tick) and /v1/status (the latest RobotStatus); served without the bus
+    http: bool = True
+    host: str = "127.0.0.1"
+    port: Annotated[int, Field(ge=0, le=65535)] = 8020  # 0 = any free port (printed in the READY line)
+    api_key: str | None = None  # when set, /v1/* needs "Authorization: Api-Key <key>" (or Bearer)
 
     @model_validator(mode="after")
     def _times(self):
@@ -71,17 +70,5 @@ class RobotSimSettings(BaseSettings):
 
 def parse_args(argv: list[str] | None = None) -> RobotSimSettings:
     """Flags for every setting (``--robot-id``, ``--camera-hz``, ``--no-render`` ...) on top of the env vars."""
-    ap = argparse.ArgumentParser(prog="python -m services.robot_sim",
-                                 description="MuJoCo robot emulator + robot runtime on the zenoh bus")
-    for name, f in RobotSimSettings.model_fields.items():
-        flag = "--" + name.replace("_", "-")
-        env = f"env EW2D_ROBOT_{name.upper()}"
-        if f.annotation is bool:
-            ap.add_argument(flag, dest=name, action=argparse.BooleanOptionalAction, default=None,
-                            help=f"({env}; default {f.default})")
-        else:
-            default = f.default_factory() if f.default_factory else f.default
-            ap.add_argument(flag, dest=name, default=None, help=f"({env}; default {default})")
-    args = ap.parse_args(argv)
-    overrides = {k: v for k, v in vars(args).items() if v is not None}
-    return RobotSimSettings(**overrides)
+    return parse_settings(RobotSimSettings, argv, prog="python -m services.robot_sim",
+                          description="MuJoCo robot emulator + robot runtime on the zenoh bus")

@@ -32,10 +32,11 @@ OnConnect = Callable[[zenoh.Session, contextlib.ExitStack], None]
 class BusConnection:
     def __init__(self, settings: BusSettings | None = None, keys: Keys | None = None, *, service: str,
                  instance: str, on_connect: OnConnect | None = None, backoff_initial_s: float = 0.25,
-                 backoff_max_s: float = 5.0):
+                 backoff_max_s: float = 5.0, declare_token: bool = True):
         self.settings, self.keys = settings or BusSettings(), keys or Keys.from_env()
         self.service, self.instance, self.on_connect = service, instance, on_connect
         self.backoff_initial_s, self.backoff_max_s = backoff_initial_s, backoff_max_s
+        self.declare_token = declare_token  # False when on_connect declares its own (robot_runtime.node does)
         self.session: zenoh.Session | None = None
         self.attempts = 0
         self.last_error = ""
@@ -71,8 +72,9 @@ class BusConnection:
                     return
                 self.session = session
                 try:
-                    token = declare_alive(session, self.keys, self.service, self.instance)
-                    self._stack.callback(token.undeclare)
+                    if self.declare_token:
+                        token = declare_alive(session, self.keys, self.service, self.instance)
+                        self._stack.callback(token.undeclare)
                     if self.on_connect is not None:
                         self.on_connect(session, self._stack)
                 except Exception as e:
