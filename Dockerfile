@@ -15,4 +15,5 @@ COPY pyproject.toml README.md ./
 COPY shared ./shared
 COPY services ./services
 COPY training ./training
+COPY robot_runtime ./robot_runtime
 RUN pip install ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} ".${EXTRAS:+[$EXTRAS]}"

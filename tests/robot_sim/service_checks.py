@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from shared import action_layout as al
 from shared.bus import Publisher, alive_services
 from shared.messages import ActionChunk, JointCommand, TakeoverEvent
+from tests.conftest import eventually
 from tests.robot_sim.bus_client import KEYS
 
 DT = al.CONTROL_DT
@@ -45,13 +44,15 @@ def check_takeover_teleop_and_chunks(session, col, robot_id):
     target = base.copy()
     target[al.index("left_joint1")] += 0.2  # two ticks of the default rate limit
     target[al.index("right_hand_index")] = 0.3
-    for i in range(200):
-        cmd_pub.put(JointCommand.create(seq=i, source="test", robot_id=robot_id, q_target=target))
-        got = [o for o in col.obs[-5:] if o.mode == "teleop" and np.allclose(o.last_command, target, atol=1e-5)]
-        if got:
-            break
-        time.sleep(DT)
-    assert got, "teleop command was never executed"
+    sent = iter(range(10**6))
+
+    def executed():
+        cmd_pub.put(JointCommand.create(seq=next(sent), source="test", robot_id=robot_id, q_target=target))
+        with col.lock:
+            recent = col.obs[-5:]
+        return [o for o in recent if o.mode == "teleop" and np.allclose(o.last_command, target, atol=1e-5)]
+
+    eventually(executed, 10.0, "the teleop command executed", interval=DT)
     # a chunk while teleop is engaged is ignored
     obs = col.obs[-1]
     chunk_pub.put(ActionChunk.create(seq=1, source="test", robot_id=robot_id, obs_seq=obs.header.seq,
@@ -91,8 +92,5 @@ def check_survives_bad_messages_and_watchdog(session, col, robot_id):
 
 
 def check_alive(session, robot_id):
-    for _ in range(50):
-        if ("robot_sim", robot_id) in alive_services(session, KEYS, timeout=0.5):
-            return
-        time.sleep(0.1)
-    raise AssertionError("no liveliness token robot_sim/" + robot_id)
+    eventually(lambda: ("robot_sim", robot_id) in alive_services(session, KEYS, timeout=0.5), 10.0,
+               f"liveliness token robot_sim/{robot_id}")

@@ -22,7 +22,7 @@ _LINK_GEOMS = {
 }
 ARMATURE = (0.05, 0.05, 0.03, 0.01, 0.01, 0.01)  # reflected rotor inertia [kg m^2]
 ROBOT_VISUAL_GROUP = 1  # geom group of every robot geom (for hiding the robot in a rendering)
-JOINT_DAMPING = 0.0  # all damping comes from the PD law's Kd (eq. 16)
+JOINT_DAMPING = 0.0  # all damping comes from the PD law's Kd (paper eq. (18), Appendix A)
 
 
 def _add_geom(body, kind: str, where, size: float, collides: bool, rgba) -> None:

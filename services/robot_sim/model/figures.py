@@ -32,7 +32,6 @@ PIPER: tuple[JointFig, ...] = (
     JointFig("joint5", "link4", (0, 0, 0), (1.5708, -0.087266, 0), (0, 0, 1), -1.22, 1.22, 0.145),
     JointFig("joint6", "link5", (0, 0.091, 0.0014165), (-1.5708, -1.5708, 0), (0, 0, -1), -3.14, 3.14, 0.150),
 )
-PIPER_BASE_MASS = 1.0  # the base is fixed to the table; its mass does not enter the dynamics
 # Centre of mass of each link in its own frame [m] (rounded from the description), used for the inertials.
 PIPER_COM = {
     "link1": (0.0013, 0.0003, -0.0092), "link2": (0.1476, -0.0174, 0.0018), "link3": (0.0157, 0.1045, 0.0005),
@@ -108,9 +107,3 @@ TIP = {
 }
 
 
-def distal_of(finger: str) -> str:
-    return f"{finger}_distal"
-
-
-def proximal_of(finger: str) -> str:
-    return f"{finger}_proximal"

@@ -35,15 +35,6 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-def quat_to_matrix(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def rpy_to_quat(rpy) -> np.ndarray:
     return matrix_to_quat(rpy_to_matrix(rpy))
 

@@ -58,15 +58,6 @@ class Task(ABC):
                 return True
         return False
 
-    def touching(self, data: mujoco.MjData, geoms_a, geoms_b) -> bool:
-        a, b = set(np.atleast_1d(geoms_a).tolist()), set(np.atleast_1d(geoms_b).tolist())
-        for c in data.contact[: data.ncon]:
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if (g1 in a and g2 in b) or (g2 in a and g1 in b):
-                return True
-        return False
-
-
 class Progress:
     """Latches subtask completion in order; score = points of latched subtasks."""
 

@@ -7,9 +7,6 @@ import pinocchio as pin
 
 from services.robot_sim.tasks.script import HAND_OPEN, HAND_POWER, HAND_THUMB_IN, Waypoint, palm_down
 
-# Fingers half-curled so that their tips do not reach past the object into nearby walls.
-HAND_HOOK = np.array([0.95, 0.0, 0.4, 0.4, 0.4, 0.4])
-
 GRASP_DZ = 0.004  # palm point above the bar's centre at grasp [m]
 HOVER_DZ = 0.10
 GRASP_PITCH = np.radians(35.0)

@@ -42,7 +42,3 @@ def set_free_pose(model, data, body: str, pos, quat=(1, 0, 0, 0)) -> None:
 def body_pose(data, body: str) -> tuple[np.ndarray, np.ndarray]:
     b = data.body(body)
     return b.xpos.copy(), b.xmat.reshape(3, 3).copy()
-
-
-def body_speed(data, body: str) -> float:
-    return float(np.linalg.norm(data.body(body).cvel[3:]))

@@ -17,7 +17,6 @@ import pinocchio as pin
 HAND_OPEN = np.zeros(6)
 HAND_THUMB_IN = np.array([0.95, 0.0, 0.0, 0.0, 0.0, 0.0])
 HAND_POWER = np.array([0.95, 0.75, 0.9, 0.9, 0.9, 0.9])
-HAND_FLAT = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
 def palm_down(yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
@@ -29,13 +28,6 @@ def palm_down(yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
     cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
     z = np.array([cy * cp, sy * cp, -sp])
     x = -np.array([cy * sp, sy * sp, cp])
-    return np.stack([x, np.cross(z, x), z], axis=1)
-
-
-def palm_up(yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
-    """Palm facing up (hand x = +z), fingers pointing at heading ``yaw``, tilted up by ``pitch``."""
-    z = np.array([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.sin(pitch)])
-    x = np.array([-np.cos(yaw) * np.sin(pitch), -np.sin(yaw) * np.sin(pitch), np.cos(pitch)])
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
