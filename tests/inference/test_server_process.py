@@ -16,7 +16,7 @@ from shared import codec
 from shared.bus import BusSettings, Publisher, Subscriber, alive_services, open_session
 from shared.keys import Keys
 from shared.messages import ActionChunk, Observation
-from tests.conftest import free_port, spawn, stop, wait_line
+from tests.conftest import eventually, free_port, router_env, spawn, stop, wait_line
 from tests.inference.helpers import make_obs, openpi_dict
 
 KEY = "k3y"
@@ -29,8 +29,7 @@ def stack(tmp_path_factory):
     zport = free_port()
     router = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{zport}")
     wait_line(router, "READY")
-    env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{zport}",
-           "EW2D_ZENOH_MULTICAST": "false", "EW2D_KEY_PREFIX": "ew2d"}
+    env = {**router_env(zport), "EW2D_KEY_PREFIX": "ew2d"}
     hport = free_port()
     server = spawn("services.inference", "--port", str(hport), "--api-key", KEY, "--instance", "inf-test", env=env)
     try:
@@ -57,10 +56,7 @@ def zenoh_chunk(session, obs, timeout=20.0, keys=Keys()) -> ActionChunk:
 
     sub = Subscriber(session, keys.robot_chunk(obs.robot_id), ActionChunk, on_chunk)
     pub = Publisher(session, keys.robot_obs(obs.robot_id), type(obs), image_format="raw")
-    t0 = time.monotonic()
-    while not done.is_set() and time.monotonic() - t0 < timeout:
-        pub.put(obs)
-        done.wait(0.5)
+    eventually(lambda: pub.put(obs) and done.wait(0.5), timeout, f"a chunk for {obs.robot_id} seq {obs.header.seq}")
     sub.close()
     pub.close()
     assert got, f"no chunk for {obs.robot_id} seq {obs.header.seq}"
@@ -126,16 +122,18 @@ def test_zenoh_serves_several_robots_and_survives_bad_messages(stack):
             for r in counts]
     pubs = {r: Publisher(session, keys.robot_obs(r), Observation, image_format="jpeg")
             for r in ("a", "b", "bad_img")}
-    t0 = time.monotonic()
     seq = 0
-    while time.monotonic() - t0 < 4.0:
+
+    def publish_until_both_served():  # a 30 Hz stream per robot, plus bad images and garbage, until chunks flow
+        nonlocal seq
         seq += 1
         for r in ("a", "b"):
             pubs[r].put(make_obs(seed=seq % 3, robot_id=r, seq=seq, step=seq))
         pubs["bad_img"].put(make_obs(robot_id="bad_img", seq=seq, hw=(120, 160)))
         session.put(keys.robot_obs("garbage"), b"\x00not msgpack")
-        time.sleep(1 / 30)
-    time.sleep(0.5)
+        return len(counts["a"]) >= 3 and len(counts["b"]) >= 3
+
+    eventually(publish_until_both_served, 60, "3 chunks for each of robots a and b", interval=1 / 30)
     for s in subs:
         s.close()
     for p in pubs.values():
@@ -143,8 +141,11 @@ def test_zenoh_serves_several_robots_and_survives_bad_messages(stack):
     assert len(counts["a"]) >= 3 and len(counts["b"]) >= 3, counts
     assert all(0 < s <= seq for s in counts["a"] + counts["b"])
     assert counts["a"] == sorted(counts["a"])  # latest-only: never answers an older observation after a newer
-    text = httpx.get(stack["url"] + "/metrics").text
-    assert 'ew2d_inference_requests_total{outcome="bad_input",transport="zenoh"}' in text
+    def metrics_with_bad_input() -> str | None:
+        text = httpx.get(stack["url"] + "/metrics").text
+        return text if 'ew2d_inference_requests_total{outcome="bad_input",transport="zenoh"}' in text else None
+
+    text = eventually(metrics_with_bad_input, 10, "the bad image counted as bad input")
     assert 'ew2d_inference_obs_to_chunk_seconds_count{transport="zenoh"}' in text
     rejected = [ln for ln in text.splitlines() if ln.startswith("ew2d_inference_zenoh_rejected ")]
     assert rejected and float(rejected[0].split()[1]) >= 1  # the garbage payloads, dropped and counted
@@ -184,22 +185,23 @@ def test_zenoh_only_server_loads_a_checkpoint_every_k_cadence_and_stops_on_sigte
         steps: list[int] = []
         sub = Subscriber(session, keys.robot_chunk("zonly"), ActionChunk, lambda m, k: steps.append(m.obs_seq))
         with Publisher(session, keys.robot_obs("zonly"), Observation) as pub:
-            for i in range(60):  # steps restart at 0: a reset, served at once, then every >= 5 steps
+            step = iter(range(10**6))  # steps restart at 0: a reset, served at once, then every >= 5 steps
+
+            def publish_next():
+                i = next(step)
                 pub.put(make_obs(robot_id="zonly", seq=i, step=i))
-                time.sleep(1 / 30)
-        time.sleep(0.5)
+                return len(steps) >= 3
+
+            eventually(publish_next, 60, "3 chunks at the every-5-steps cadence", interval=1 / 30)
         sub.close()
         assert len(steps) >= 3 and steps[0] < 5, steps
         assert all(b - a >= 5 for a, b in zip(steps, steps[1:])), steps
-        t0 = time.monotonic()
-        while ("inference", "inf-z") not in alive_services(session, keys, 1.0):
-            assert time.monotonic() - t0 < 10, "liveliness token never seen"
+        eventually(lambda: ("inference", "inf-z") in alive_services(session, keys, 1.0), 10, "token inference/inf-z")
     finally:
         proc.send_signal(signal.SIGTERM)
         rc = proc.wait(15)
     assert rc == 0
-    time.sleep(0.5)
-    assert ("inference", "inf-z") not in alive_services(session, keys, 1.0)
+    eventually(lambda: ("inference", "inf-z") not in alive_services(session, keys, 1.0), 10, "token withdrawn")
 
 
 def test_full_server_stops_cleanly_on_sigterm(stack):  # keep last: it stops the module's server
@@ -207,5 +209,5 @@ def test_full_server_stops_cleanly_on_sigterm(stack):  # keep last: it stops the
     assert ("inference", "inf-test") in alive_services(stack["session"], Keys(), timeout=2.0)
     server.send_signal(signal.SIGTERM)
     assert server.wait(15) == 0
-    time.sleep(0.5)
-    assert ("inference", "inf-test") not in alive_services(stack["session"], Keys(), timeout=1.0)
+    eventually(lambda: ("inference", "inf-test") not in alive_services(stack["session"], Keys(), timeout=1.0), 10,
+               "token inference/inf-test withdrawn")

@@ -4,16 +4,16 @@ through the embedded router. A subscriber fed malformed payloads drops and count
 from __future__ import annotations
 
 import threading
-import time
 
 import pytest
 
+from shared import codec
 from shared.bus import (
     BusSettings, EmbeddedRouter, Subscriber, alive_services, open_session, request, watch_alive,
 )
 from shared.bus.query import QueryError
 from shared.keys import Keys
-from tests.conftest import free_port, spawn, stop, wait_line
+from tests.conftest import eventually, free_port, spawn, stop, wait_line
 from tests.shared.payloads import assert_same, bad_payloads, example_messages, oversize_payload
 
 MAX_PAYLOAD = 50_000
@@ -26,26 +26,18 @@ def _echo(session, msg, timeout=10.0):
     done = threading.Event()
     sub = Subscriber(session, f"ew2dtest/out/{name}", type(msg), lambda m, k: (got.append(m), done.set()))
     pub = session.declare_publisher(f"ew2dtest/in/{name}")
-    from shared import codec
-
     payload = codec.encode(msg, image_format="raw")
-    t0 = time.monotonic()
-    while not done.is_set() and time.monotonic() - t0 < timeout:
-        pub.put(payload)
-        done.wait(0.2)
-    sub.close()
-    pub.undeclare()
-    assert got, f"no echo of {name} within {timeout} s"
+    try:
+        eventually(lambda: pub.put(payload) or done.wait(0.2), timeout, f"the echo of {name}")
+    finally:
+        sub.close()
+        pub.undeclare()
     return got[0]
 
 
 def _wait_alive(session, instance, timeout=10.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if ("bus_peer", instance) in alive_services(session, Keys(), timeout=0.5):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"liveliness token of bus_peer/{instance} never seen")
+    eventually(lambda: ("bus_peer", instance) in alive_services(session, Keys(), timeout=0.5), timeout,
+               f"liveliness token of bus_peer/{instance}")
 
 
 def _exchange_all_and_bad(session):
@@ -106,10 +98,10 @@ def test_liveliness_reports_a_killed_process_gone_and_queries_time_out_cleanly()
             finally:
                 peer.kill()  # also when the checks above fail: no stray process
                 peer.wait()
-            t0 = time.monotonic()
-            while ("bus_peer", "doomed", False) not in events and time.monotonic() - t0 < 15:
-                time.sleep(0.1)
-            watcher.undeclare()
+            try:
+                eventually(lambda: ("bus_peer", "doomed", False) in events, 15, "the killed peer's token gone")
+            finally:
+                watcher.undeclare()
             assert ("bus_peer", "doomed", True) in events and ("bus_peer", "doomed", False) in events
             assert ("bus_peer", "doomed") not in alive_services(session, Keys(), timeout=0.5)
             with pytest.raises(QueryError, match="no reply"):
