@@ -1,6 +1,7 @@
 # The containerised loop: a zenoh router plus the services, all in client mode on the router.
 #   docker compose up --build
-# The same loop without docker: scripts/loop.sh (README).
+# The same loop without docker: scripts/loop.sh (README). Every service serves HTTP before the router answers and
+# joins the bus in the background, so start order does not matter (depends_on only orders the start).
 x-bus: &bus
   EW2D_ZENOH_MODE: client
   EW2D_ZENOH_CONNECT: tcp/router:7447
@@ -14,8 +15,9 @@ services:
 
   robot_sim:
     build: {context: ., args: {EXTRAS: robot_sim}}
-    command: python -m services.robot_sim
+    command: python -m services.robot_sim --host 0.0.0.0 --port 8020
     environment: {<<: *bus, EW2D_ROBOT_ROBOT_ID: robot0}
+    ports: ["127.0.0.1:8020:8020"]
     cap_add: [SYS_NICE]  # real-time priority for the 30 Hz control thread (falls back with a warning without it)
     depends_on: [router]
 

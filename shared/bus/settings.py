@@ -18,18 +18,10 @@ import zenoh
 from pydantic import AliasChoices, Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from shared.kit.types import split_list
+
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
-
-
-def _split(v):
-    if isinstance(v, str):
-        v = v.strip()
-        if v.startswith("["):
-            v = json.loads(v)
-        else:
-            v = [s.strip() for s in v.split(",") if s.strip()]
-    return v
 
 
 class BusSettings(BaseSettings):
@@ -44,7 +36,7 @@ class BusSettings(BaseSettings):
     @field_validator("connect", "listen", mode="before")
     @classmethod
     def _endpoints(cls, v):
-        v = _split(v)
+        v = split_list(v)
         for e in v:
             if not isinstance(e, str) or not _ENDPOINT.match(e):
                 raise ValueError(f"bad zenoh endpoint {e!r}; expected e.g. tcp/127.0.0.1:7447")
