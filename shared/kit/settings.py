@@ -26,16 +26,13 @@ def _flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
-def build_parser(cls: type[BaseSettings], prog: str | None = None, description: str | None = None,
-                 aliases: dict[str, str] | None = None) -> argparse.ArgumentParser:
-    """An argparse parser with one flag per settings field (``aliases``: extra flag -> field)."""
+def build_parser(cls: type[BaseSettings], prog: str | None = None,
+                 description: str | None = None) -> argparse.ArgumentParser:
+    """An argparse parser with one flag per settings field."""
     prefix = cls.model_config.get("env_prefix", "")
     ap = argparse.ArgumentParser(prog=prog, description=description)
-    by_field: dict[str, list[str]] = {}
-    for flag, name in (aliases or {}).items():
-        by_field.setdefault(name, []).append(flag)
     for name, f in cls.model_fields.items():
-        flags = [_flag(name), *by_field.get(name, [])]
+        flags = [_flag(name)]
         default = f.default_factory() if f.default_factory is not None else f.default
         text = f"{f.description + ' ' if f.description else ''}(env {prefix}{name.upper()}; default {default})"
         if f.annotation is bool:
@@ -46,9 +43,9 @@ def build_parser(cls: type[BaseSettings], prog: str | None = None, description: 
 
 
 def parse_settings(cls: type[S], argv: Sequence[str] | None = None, *, prog: str | None = None,
-                   description: str | None = None, aliases: dict[str, str] | None = None) -> S:
+                   description: str | None = None) -> S:
     """Settings of ``cls`` from env vars, overridden by the flags in ``argv`` (``sys.argv[1:]`` when None)."""
-    ap = build_parser(cls, prog, description, aliases)
+    ap = build_parser(cls, prog, description)
     args = ap.parse_args(argv)
     given = {k: v for k, v in vars(args).items() if v is not None}
     try:
