@@ -7,11 +7,14 @@ here become ``DecodeError``s naming the field in the codec.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import math
+import warnings
+from typing import Annotated, Any, Callable
 
 import numpy as np
 from pydantic import BeforeValidator, PlainSerializer, WithJsonSchema
 
+from shared.errors import DecodeError
 from shared.images import MAX_IMAGE_SIDE, EncodedImage
 
 
@@ -32,14 +35,26 @@ def _fmt(shape: tuple[int | None, ...]) -> str:
     return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
 
 
-def _validator(shape, dtype, finite: bool, bounds):
-    dtype = np.dtype(dtype)
+class ArraySpec:
+    """One array field's contract: shape (``None`` = free, within ``bounds``), dtype, finiteness.
 
-    fixed = None not in shape
+    Called, it is the field's pydantic validator. ``from_wire`` is the codec's fast path: the array of a wire
+    ndarray map that already has this dtype and shape (and is finite where required), exactly what reviving the map
+    and calling the validator returns -- or None for anything else, which the slow path then rejects or converts.
+    """
 
-    def validate(v: Any) -> np.ndarray:
-        if fixed and type(v) is np.ndarray and v.dtype == dtype and v.shape == shape:  # fast path (decoded wire)
-            if finite and dtype.kind == "f" and not np.isfinite(v).all():
+    wire_marker = b"__ndarray__"
+
+    def __init__(self, shape: tuple[int | None, ...], dtype, finite: bool, bounds: tuple[int, int] | None):
+        self.shape, self.dtype, self.bounds = shape, np.dtype(dtype), bounds
+        self.finite = finite and self.dtype.kind == "f"
+        self.fixed = None not in shape
+        self.from_wire = _wire_reader(self)
+
+    def __call__(self, v: Any) -> np.ndarray:
+        dtype = self.dtype
+        if self.fixed and type(v) is np.ndarray and v.dtype == dtype and v.shape == self.shape:  # decoded wire
+            if self.finite and not _all_finite(v):
                 raise ValueError("contains NaN or Inf")
             return v
         if isinstance(v, np.ndarray):
@@ -58,35 +73,124 @@ def _validator(shape, dtype, finite: bool, bounds):
         if dtype.kind == "u" and a.dtype != dtype:
             if a.size and (a.min() < 0 or a.max() > np.iinfo(dtype).max):
                 raise ValueError(f"values out of range for {dtype}")
-        _check_shape(a, shape, bounds)
+        _check_shape(a, self.shape, self.bounds)
         a = a.astype(dtype, copy=False)
-        if finite and dtype.kind == "f" and not np.isfinite(a).all():
+        if self.finite and not _all_finite(a):
             raise ValueError("contains NaN or Inf")
         return a
 
-    return validate
+
+
+def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
+    """``from_wire`` of a spec, specialised to its shape: all dimensions fixed, only the first free, or any."""
+    dtype, finite, shape = spec.dtype, spec.finite, spec.shape
+    wire_dtype, itemsize, frombuffer = dtype.str, dtype.itemsize, np.frombuffer
+    lo, hi = spec.bounds or (0, 1 << 62)
+
+    zeros = np.zeros(math.prod(shape), dtype) if spec.fixed else None
+
+    def array(data: bytes, dims: list, max_bytes: int) -> np.ndarray | None:
+        if len(data) > max_bytes:
+            return None
+        flat = frombuffer(data, dtype)
+        if finite and flat.dot(zeros if zeros is not None else _zeros(dtype, flat.size)) != 0:
+            return None  # NaN or Inf (see _all_finite)
+        return flat.copy() if len(dims) == 1 else flat.reshape(dims).copy()
+
+    if spec.fixed:
+        want, nbytes = list(shape), math.prod(shape) * itemsize
+
+        def fixed(m: dict, max_bytes: int) -> np.ndarray | None:
+            dims, data = m.get(b"shape"), m.get(b"data")
+            if (m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or dims != want
+                    or len(data) != nbytes or not _ints(dims)):
+                return None
+            return array(data, dims, max_bytes)
+
+        return fixed
+    if shape[0] is None and None not in shape[1:]:
+        rest, row_bytes = list(shape[1:]), math.prod(shape[1:]) * itemsize
+
+        def first_free(m: dict, max_bytes: int) -> np.ndarray | None:  # an (N, 24) chunk
+            dims, data = m.get(b"shape"), m.get(b"data")
+            if (m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or not dims
+                    or type(h := dims[0]) is not int or not lo <= h <= hi or dims[1:] != rest or not _ints(dims)
+                    or len(data) != h * row_bytes):
+                return None
+            return array(data, dims, max_bytes)
+
+        return first_free
+
+    def any_shape(m: dict, max_bytes: int) -> np.ndarray | None:
+        dims, data = m.get(b"shape"), m.get(b"data")
+        if m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or len(dims) != len(shape):
+            return None
+        for got, want in zip(dims, shape):
+            if type(got) is not int or (got != want if want is not None else not lo <= got <= hi):
+                return None
+        return array(data, dims, max_bytes) if len(data) == math.prod(dims) * itemsize else None
+
+    return any_shape
+
+
+def _ints(dims: list) -> bool:
+    if len(dims) == 1:
+        return type(dims[0]) is int
+    return all(type(n) is int for n in dims)
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether a float array holds no NaN/Inf, in one dot product with zeros: x * 0 is 0 for every finite x and NaN
+    for NaN and +-Inf (no overflow is possible, unlike a sum or a sum of squares)."""
+    flat = a if a.ndim == 1 else a.reshape(-1)
+    return bool(flat.dot(_zeros(flat.dtype, flat.size)) == 0)
+
+
+_ZEROS: dict[np.dtype, np.ndarray] = {}
+# that dot product flags Inf * 0 as an invalid operation: it is how an Inf is found here, not a fault
+warnings.filterwarnings("ignore", "invalid value encountered in dot", RuntimeWarning, r"shared\.arrays")
+
+
+def _zeros(dtype: np.dtype, n: int) -> np.ndarray:
+    z = _ZEROS.get(dtype)
+    if z is None or z.size < n:
+        z = _ZEROS[dtype] = np.zeros(max(n, 4096), dtype)
+    return z[:n]
 
 
 def array_field(shape: tuple[int | None, ...], dtype=np.float32, *, finite: bool = True, bounds=(1, 1 << 20)):
     """A pydantic field type for an ndarray of the given shape and dtype."""
     return Annotated[
         np.ndarray,
-        BeforeValidator(_validator(tuple(shape), dtype, finite, bounds)),
+        BeforeValidator(ArraySpec(tuple(shape), dtype, finite, bounds)),
         PlainSerializer(lambda a: np.asarray(a).tolist(), when_used="json"),
         WithJsonSchema({"type": "array", "description": f"{np.dtype(dtype).name} array of shape {_fmt(shape)}"}),
     ]
 
 
-_pixels = _validator((None, None, 3), np.uint8, False, (1, MAX_IMAGE_SIDE))
+class _ImageValidator:
+    """An image field's validator: an EncodedImage passes (its header was checked against its shape when it was
+    made), anything else must be RGB uint8 pixels. ``from_wire`` is the codec's fast path for a wire image map."""
 
+    wire_marker = b"__image__"
+    pixels = ArraySpec((None, None, 3), np.uint8, False, (1, MAX_IMAGE_SIDE))
 
-def _image_validator(v: Any) -> np.ndarray | EncodedImage:
-    return v if isinstance(v, EncodedImage) else _pixels(v)
+    def __call__(self, v: Any) -> np.ndarray | EncodedImage:
+        return v if isinstance(v, EncodedImage) else self.pixels(v)
+
+    def from_wire(self, m: dict, max_bytes: int) -> EncodedImage | None:
+        fmt, data, shape = m.get(b"__image__"), m.get(b"data"), m.get(b"shape")
+        if b"__ndarray__" in m or type(fmt) is not str or data is None or shape is None:
+            return None  # an ndarray map first, as the slow path revives it; str keys, bytes formats: the slow path
+        try:
+            return EncodedImage(data, fmt, shape)
+        except DecodeError:
+            return None
 
 
 # One image: an RGB uint8 (H, W, 3) array, or an EncodedImage still in its wire form (decoded lazily).
 Image = Annotated[
     Any,
-    BeforeValidator(_image_validator),
+    BeforeValidator(_ImageValidator()),
     WithJsonSchema({"type": "array", "description": f"uint8 RGB image (H, W, 3), sides 1..{MAX_IMAGE_SIDE}"}),
 ]

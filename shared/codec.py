@@ -9,54 +9,38 @@ interoperate (its ``__npgeneric__`` scalars are read too). Images (the fields in
 
 ``decode`` validates, in order: size, msgpack framing, structure, schema name and version, ndarray dtype / shape /
 byte length, image headers, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
-``DecodeError`` whose message names the field and the bad value.
+``DecodeError`` whose message names the field and the bad value. The wire level is ``shared.codec_wire``; a
+message of a known schema first takes the fast path of ``shared.codec_fast`` (the same checks, compiled from the
+models, without pydantic's per-field overhead), and anything it does not vouch for takes the slow one
+(``validate(unpack(data))``), so both accept and reject exactly the same payloads.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
+from shared.codec_fast import Bail, compile_model
+from shared.codec_wire import (
+    ALLOWED_DTYPES, DEFAULT_LIMITS, MAX_NDIM, Limits, decode_image, pack_ndarray, revive, unpack, unpack_ndarray,
+    unpack_npgeneric, unpack_plain,
+)
 from shared.errors import DecodeError
 from shared.images import EncodedImage, ImageSet, encode_pixels
 from shared.messages import MESSAGE_TYPES, Message
 
 M = TypeVar("M", bound=Message)
-
-ALLOWED_DTYPES = frozenset(
-    np.dtype(t).str for t in ("?", "u1", "i1", "<u2", "<i2", "<u4", "<i4", "<u8", "<i8", "<f2", "<f4", "<f8")
-) | {"|b1", "|u1", "|i1"}
-MAX_NDIM = 8
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Size limits enforced by the decoder."""
-
-    max_payload_bytes: int = 64 << 20
-    max_array_bytes: int = 48 << 20
-    max_str_len: int = 1 << 20
-    max_container_len: int = 1 << 16
-
-
-DEFAULT_LIMITS = Limits()
+__all__ = [  # the wire level's names are the codec's too
+    "ALLOWED_DTYPES", "DEFAULT_LIMITS", "MAX_NDIM", "Limits", "decode", "decode_image", "encode", "encode_image",
+    "fast_path", "pack_ndarray", "packb", "to_wire", "unpack", "unpack_ndarray", "unpack_npgeneric", "unpack_plain",
+    "validate",
+]
 
 
 # ----------------------------------------------------------------------------------------------- encoding
-def pack_ndarray(a: np.ndarray) -> dict:
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"unsupported dtype {a.dtype} (only bool/int/uint/float arrays travel)")
-    a = np.ascontiguousarray(a)
-    if a.dtype.byteorder == ">":
-        a = a.astype(a.dtype.newbyteorder("<"))
-    return {b"__ndarray__": True, b"data": a.tobytes(), b"dtype": a.dtype.str, b"shape": list(a.shape)}
-
-
 def _default(obj: Any):
     if isinstance(obj, np.ndarray):
         return pack_ndarray(obj)
@@ -117,119 +101,6 @@ def encode(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> 
 
 
 # ----------------------------------------------------------------------------------------------- decoding
-_CONTAINERS = (dict, list)
-
-
-def _key(m: dict, name: str, bname: bytes):
-    v = m.get(bname)
-    return m.get(name) if v is None else v
-
-
-def _path(parts: tuple) -> str:
-    out = ""
-    for p in parts:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out
-
-
-def unpack_ndarray(m: dict, field: str, limits: Limits = DEFAULT_LIMITS) -> np.ndarray:
-    dtype_s, shape, data = _key(m, "dtype", b"dtype"), _key(m, "shape", b"shape"), _key(m, "data", b"data")
-    if type(dtype_s) is bytes:
-        dtype_s = dtype_s.decode("ascii", "replace")
-    if type(dtype_s) is not str or dtype_s not in ALLOWED_DTYPES:
-        raise DecodeError(field, "unsupported ndarray dtype", dtype_s)
-    if type(shape) not in (list, tuple) or len(shape) > MAX_NDIM:
-        raise DecodeError(field, f"ndarray shape must be a list of at most {MAX_NDIM} ints", shape)
-    if not all(type(n) is int and n >= 0 for n in shape):
-        raise DecodeError(field, "ndarray shape must hold non-negative ints", shape)
-    if type(data) is not bytes:
-        raise DecodeError(field, "ndarray data must be bytes", type(data).__name__)
-    dtype = np.dtype(dtype_s)
-    nbytes = math.prod(shape) * dtype.itemsize
-    if nbytes > limits.max_array_bytes:
-        raise DecodeError(field, f"ndarray larger than {limits.max_array_bytes} bytes", list(shape))
-    if len(data) != nbytes:
-        raise DecodeError(field, f"ndarray data is {len(data)} bytes, shape {list(shape)} of {dtype_s} needs {nbytes}")
-    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
-
-
-def unpack_npgeneric(m: dict, field: str):
-    """openpi-client's numpy-scalar map -> a python scalar."""
-    dtype_s, data = _key(m, "dtype", b"dtype"), _key(m, "data", b"data")
-    if type(dtype_s) is bytes:
-        dtype_s = dtype_s.decode("ascii", "replace")
-    if type(dtype_s) is not str or dtype_s not in ALLOWED_DTYPES or type(data) not in (int, float, bool):
-        raise DecodeError(field, "bad numpy scalar", dtype_s)
-    return np.dtype(dtype_s).type(data).item()
-
-
-def decode_image(m: dict, field: str) -> EncodedImage:
-    """The wire's image map -> EncodedImage (header checked against the declared shape; pixels decoded lazily)."""
-    fmt, data, shape = _key(m, "__image__", b"__image__"), _key(m, "data", b"data"), _key(m, "shape", b"shape")
-    if type(fmt) is bytes:
-        fmt = fmt.decode("ascii", "replace")
-    return EncodedImage(data, fmt, shape, field)
-
-
-def _revive(obj: Any, parts: tuple, limits: Limits) -> Any:
-    """Turn the wire's ndarray/image maps back into arrays, in place (only containers are visited)."""
-    if type(obj) is dict:
-        # markers are msgpack *bin* keys (openpi's convention), so no str key of a user's dict can collide
-        if b"__ndarray__" in obj:
-            return unpack_ndarray(obj, _path(parts), limits)
-        if b"__image__" in obj:
-            return decode_image(obj, _path(parts))
-        if b"__npgeneric__" in obj:
-            return unpack_npgeneric(obj, _path(parts))
-        for k, v in obj.items():
-            if type(v) in _CONTAINERS:
-                obj[k] = _revive(v, (*parts, k), limits)
-        return obj
-    for i, v in enumerate(obj):
-        if type(v) in _CONTAINERS:
-            obj[i] = _revive(v, (*parts, i), limits)
-    return obj
-
-
-def unpack(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
-    """msgpack bytes -> python objects with arrays revived (no schema check)."""
-    if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise DecodeError("payload", "must be bytes", type(data).__name__)
-    if len(data) > limits.max_payload_bytes:
-        raise DecodeError("payload", f"larger than the limit of {limits.max_payload_bytes} bytes", len(data))
-    if len(data) == 0:
-        raise DecodeError("payload", "is empty")
-    kw = dict(raw=False, strict_map_key=False, max_str_len=limits.max_str_len, max_bin_len=limits.max_payload_bytes,
-              max_array_len=limits.max_container_len, max_map_len=limits.max_container_len, max_ext_len=0)
-    data = bytes(data)
-    try:  # fast path: arrays revived by msgpack's object_hook as maps are built
-        return msgpack.unpackb(data, object_hook=_hook_for(limits), **kw)
-    except DecodeError:
-        pass  # a bad array or image: redo it the slow way, which knows the field's path
-    except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError, TypeError) as e:
-        raise DecodeError("payload", f"not valid msgpack ({type(e).__name__}: {e})") from None
-    raw = msgpack.unpackb(data, **kw)
-    return _revive(raw, (), limits) if type(raw) in _CONTAINERS else raw
-
-
-_HOOKS: dict[Limits, Any] = {}
-
-
-def _hook_for(limits: Limits):
-    hook = _HOOKS.get(limits)
-    if hook is None:
-        def hook(m: dict):
-            if b"__ndarray__" in m:
-                return unpack_ndarray(m, "?", limits)
-            if b"__image__" in m:
-                return decode_image(m, "image")  # Observation names it images.<camera> when validated
-            if b"__npgeneric__" in m:
-                return unpack_npgeneric(m, "?")
-            return m
-        _HOOKS[limits] = hook
-    return hook
-
-
 def _schema_of(obj: Any) -> tuple[str, int]:
     if not isinstance(obj, dict):
         raise DecodeError("payload", "top level must be a map", type(obj).__name__)
@@ -248,7 +119,7 @@ def _schema_of(obj: Any) -> tuple[str, int]:
 
 
 def validate(obj: Any, expected: type[M] | None = None) -> M:
-    """Validate a revived dict against its schema (checked against ``expected`` when given)."""
+    """Validate a revived dict against its schema (checked against ``expected`` when given). The slow path."""
     name, version = _schema_of(obj)
     cls = MESSAGE_TYPES.get(name)
     if cls is None:
@@ -273,6 +144,33 @@ def _shown(v: Any) -> Any:
     return v
 
 
+_FAST: dict[Limits, dict[type, Any]] = {DEFAULT_LIMITS: {cls: compile_model(cls, DEFAULT_LIMITS)
+                                                          for cls in MESSAGE_TYPES.values()}}
+
+
+def fast_path(cls: type[M], limits: Limits = DEFAULT_LIMITS):
+    """The compiled fast check of ``cls``: raw (unrevived) map -> message, ``Bail`` when it does not vouch."""
+    checks = _FAST.get(limits)
+    if checks is None:
+        checks = _FAST[limits] = {}
+    if cls not in checks:
+        checks[cls] = compile_model(cls, limits)
+    return checks[cls]
+
+
 def decode(data: bytes, expected: type[M] | None = None, limits: Limits = DEFAULT_LIMITS) -> M:
     """msgpack bytes -> validated message. Raises ``DecodeError`` naming the bad field."""
-    return validate(unpack(data, limits), expected)
+    raw = unpack_plain(data, limits)
+    # the class header.schema names, if known (and expected): its fast path; anything odd goes the slow way
+    header = raw.get("header") if type(raw) is dict else None
+    schema = header.get("schema") if type(header) is dict else None
+    name = schema.get("name") if type(schema) is dict else None
+    cls = MESSAGE_TYPES.get(name) if type(name) is str else None
+    if cls is not None and (expected is None or cls is expected):
+        check = _FAST[DEFAULT_LIMITS][cls] if limits is DEFAULT_LIMITS else fast_path(cls, limits)
+        if check is not None:
+            try:
+                return check(raw)
+            except Bail:
+                pass
+    return validate(revive(raw, (), limits), expected)

@@ -19,7 +19,8 @@ import numpy as np
 from shared.errors import DecodeError
 
 MAX_IMAGE_SIDE = 4096
-_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+_JPEG_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF})
+_JPEG_BARE = frozenset({0xD8, 0x01, *range(0xD0, 0xD8)})  # markers without a length field
 
 
 def image_header_shape(data: bytes, fmt: str) -> tuple[int, int, int] | None:
@@ -30,29 +31,49 @@ def image_header_shape(data: bytes, fmt: str) -> tuple[int, int, int] | None:
             channels = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(data[25], 0)
             return h, w, channels
         return None
+    if type(data) is not bytes:
+        data = bytes(data)
+    for n in _JPEG_HEAD_LENS:  # a camera's frames share their header: seen before, it needs no walk
+        head = _JPEG_HEADS.get(data[:n])
+        if head is not None:
+            return head
+    head, end = _walk_jpeg(data)
+    if head is not None and end <= 4096:
+        if len(_JPEG_HEADS) >= 64:
+            _JPEG_HEADS.clear()
+            _JPEG_HEAD_LENS.clear()
+        _JPEG_HEADS[data[:end]] = head
+        _JPEG_HEAD_LENS[:] = sorted({*_JPEG_HEAD_LENS, end})
+    return head
+
+
+_JPEG_HEADS: dict[bytes, tuple[int, int, int]] = {}  # header bytes up to the frame size -> (h, w, channels)
+_JPEG_HEAD_LENS: list[int] = []  # the lengths of those headers
+
+
+def _walk_jpeg(data: bytes) -> tuple[tuple[int, int, int] | None, int]:
+    """The frame header's (h, w, channels) and the number of bytes read to find it (which alone decide it)."""
     if data[:2] != b"\xff\xd8":
-        return None
+        return None, 0
     i, n = 2, len(data)
     while i + 4 <= n:
         if data[i] != 0xFF:
-            return None
+            return None, 0
         marker = data[i + 1]
         if marker == 0xFF:  # fill byte
             i += 1
-            continue
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
-            i += 2
-            continue
-        (length,) = struct.unpack(">H", data[i + 2:i + 4])
-        if marker in _JPEG_SOF:
+        elif marker in _JPEG_SOF:
             if i + 10 > n:
-                return None
-            h, w = struct.unpack(">HH", data[i + 5:i + 9])
-            return h, w, data[i + 9]
-        if marker == 0xDA or length < 2:  # start of scan before any frame header
-            return None
-        i += 2 + length
-    return None
+                return None, 0
+            return ((data[i + 5] << 8) | data[i + 6], (data[i + 7] << 8) | data[i + 8], data[i + 9]), i + 10
+        elif marker in _JPEG_BARE:
+            i += 2
+        else:
+            length = (data[i + 2] << 8) | data[i + 3]
+            if marker == 0xDA or length < 2:  # start of scan before any frame header
+                return None, 0
+            i += 2 + length
+    return None, 0
 
 
 def decode_pixels(data: bytes, field: str, shape: tuple[int, int, int]) -> np.ndarray:
@@ -81,22 +102,31 @@ class EncodedImage:
     __slots__ = ("data", "format", "shape", "field", "_pixels")
 
     def __init__(self, data: bytes, fmt: str, shape: tuple[int, int, int], field: str = "image"):
-        if fmt not in ("jpeg", "png"):
+        if fmt != "jpeg" and fmt != "png":
             raise DecodeError(field, "unknown image format", fmt)
-        if not isinstance(data, (bytes, bytearray)) or not data:
+        if type(data) is not bytes:
+            if not isinstance(data, (bytes, bytearray)):
+                raise DecodeError(field, "image data must be non-empty bytes")
+            data = bytes(data)
+        if not data:
             raise DecodeError(field, "image data must be non-empty bytes")
-        shape = tuple(shape) if isinstance(shape, (list, tuple)) else shape
-        if (not isinstance(shape, tuple) or len(shape) != 3 or shape[2] != 3
-                or not all(isinstance(s, int) and 1 <= s <= MAX_IMAGE_SIDE for s in shape[:2])):
+        if (type(shape) is not tuple and type(shape) is not list) or len(shape) != 3:
             raise DecodeError(field, f"image shape must be [h, w, 3] with sides 1..{MAX_IMAGE_SIDE}", shape)
-        data = bytes(data)  # no copy for bytes
+        h, w, c = shape
+        if type(h) is not int or type(w) is not int or type(c) is not int or not (
+                1 <= h <= MAX_IMAGE_SIDE and 1 <= w <= MAX_IMAGE_SIDE and c == 3):
+            raise DecodeError(field, f"image shape must be [h, w, 3] with sides 1..{MAX_IMAGE_SIDE}", shape)
+        shape = (h, w, c)
         head = image_header_shape(data, fmt)
         if head is None:
             raise DecodeError(field, f"not a {fmt} image (no readable header)", f"{len(data)} bytes")
-        if head[:2] != shape[:2] or head[2] not in (1, 3):
+        if head[0] != h or head[1] != w or (head[2] != 1 and head[2] != 3):
             raise DecodeError(field, f"{fmt} header says {head[0]}x{head[1]}x{head[2]}, declared", list(shape))
         self.data, self.format, self.shape, self.field = data, fmt, shape, field
         self._pixels: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return f"EncodedImage({self.format}, {self.shape[0]}x{self.shape[1]}x{self.shape[2]}, {len(self.data)} bytes)"
 
     def pixels(self) -> np.ndarray:
         if self._pixels is None:
@@ -109,6 +139,13 @@ class ImageSet(Mapping):
 
     def __init__(self, items: Mapping[str, np.ndarray | EncodedImage] | None = None):
         self._items: dict[str, np.ndarray | EncodedImage] = dict(items or {})
+
+    @classmethod
+    def adopt(cls, items: dict[str, np.ndarray | EncodedImage]) -> ImageSet:
+        """An ImageSet over ``items`` itself, not a copy (for a dict nobody else holds)."""
+        out = cls.__new__(cls)
+        out._items = items
+        return out
 
     def __getitem__(self, name: str) -> np.ndarray:
         v = self._items[name]

@@ -15,9 +15,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_valid
 from shared.action_layout import ACTION_DIM, CONTROL_DT, HORIZON
 from shared.arrays import Image, array_field
 from shared.images import EncodedImage, ImageSet
+from shared.kit.types import Identifier
 
 MAX_HORIZON = 1024  # hard cap on chunk length accepted by decoders
-Id = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")]
 ShortText = Annotated[str, Field(max_length=256)]
 
 Vec24 = array_field((ACTION_DIM,), np.float32)
@@ -34,6 +34,8 @@ class _Model(BaseModel):
 
 
 class SchemaRef(_Model):
+    model_config = ConfigDict(frozen=True)  # shared: the decoder hands every message of a type the same one
+
     name: Annotated[str, Field(max_length=64)]
     version: Annotated[int, Field(ge=0)]
 
@@ -85,27 +87,29 @@ class Observation(Message):
     SCHEMA: ClassVar[str] = "ew2d.Observation"
     IMAGE_FIELDS: ClassVar[tuple[str, ...]] = ("images",)
 
-    robot_id: Id
+    robot_id: Identifier
     step: Annotated[int, Field(ge=0)] = 0
     q: Vec24
     dq: Vec24
     last_command: Vec24
-    images: dict[Id, Image] = Field(default_factory=dict, max_length=8)  # an ImageSet once validated
+    images: dict[Identifier, Image] = Field(default_factory=dict, max_length=8)  # an ImageSet once validated
     instruction: Annotated[str, Field(max_length=1024)] = ""
     mode: Mode = "idle"
 
     @field_validator("images", mode="before")
     @classmethod
     def _keep_encoded(cls, v):
+        if type(v) is dict:
+            return v
         return dict(v._items) if isinstance(v, ImageSet) else v  # don't decode pixels just to re-validate
 
     @field_validator("images", mode="after")
     @classmethod
     def _as_image_set(cls, v: dict) -> ImageSet:
         for name, img in v.items():
-            if isinstance(img, EncodedImage):
-                img.field = f"images.{name}"  # so a late pixel-decode error names the camera
-        return ImageSet(v)
+            if type(img) is EncodedImage:
+                img.field = "images." + name  # so a late pixel-decode error names the camera
+        return ImageSet.adopt(v)
 
     @field_serializer("images")
     def _dump_images(self, v: ImageSet, info):
@@ -120,7 +124,7 @@ class ActionChunk(Message):
 
     SCHEMA: ClassVar[str] = "ew2d.ActionChunk"
 
-    robot_id: Id
+    robot_id: Identifier
     obs_seq: Annotated[int, Field(ge=0)]
     obs_stamp_ns: Annotated[int, Field(ge=0)]
     actions: Chunk
@@ -135,14 +139,14 @@ class ActionChunk(Message):
 class JointCommand(Message):
     SCHEMA: ClassVar[str] = "ew2d.JointCommand"
 
-    robot_id: Id
+    robot_id: Identifier
     q_target: Vec24
 
 
 class TakeoverEvent(Message):
     SCHEMA: ClassVar[str] = "ew2d.TakeoverEvent"
 
-    robot_id: Id
+    robot_id: Identifier
     kind: Literal["request", "engaged", "released", "rejected"]
     reason: ShortText = ""
     operator_id: Annotated[str, Field(max_length=64)] = ""
@@ -168,7 +172,7 @@ class HandInput(_Model):
 class OperatorInput(Message):
     SCHEMA: ClassVar[str] = "ew2d.OperatorInput"
 
-    operator_id: Id
+    operator_id: Identifier
     left: HandInput
     right: HandInput
     buttons: dict[Annotated[str, Field(max_length=32)], float] = Field(default_factory=dict, max_length=32)
@@ -193,7 +197,7 @@ class SafetyFlags(_Model):
 class RobotStatus(Message):
     SCHEMA: ClassVar[str] = "ew2d.RobotStatus"
 
-    robot_id: Id
+    robot_id: Identifier
     mode: Mode
     tick: Annotated[int, Field(ge=0)] = 0
     active_chunk_seq: Annotated[int, Field(ge=0)] | None = None

@@ -7,53 +7,14 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from hypothesis.extra import numpy as hnp
 
 from shared import codec
 from shared.errors import DecodeError
-from shared.messages import (
-    ActionChunk, HandInput, JointCommand, Observation, OperatorInput, RobotStatus, SafetyFlags, TakeoverEvent,
-)
-from tests.shared.payloads import assert_same, bad_payloads, example_messages, oversize_payload
+from shared.messages import ActionChunk, HandInput, JointCommand, Observation
+from tests.shared.payloads import STRATEGIES, assert_same, bad_payloads, example_messages, oversize_payload
 
-finite = st.floats(-1e6, 1e6, allow_nan=False, width=32)
-vec24 = hnp.arrays(np.float32, 24, elements=finite)
-ids = st.from_regex(r"[A-Za-z0-9_.\-]{1,64}", fullmatch=True)
-text = st.text(max_size=200)
-u63 = st.integers(0, (1 << 63) - 1)
-images = st.dictionaries(st.sampled_from(["top", "wrist_left", "wrist_right"]),
-                         hnp.arrays(np.uint8, st.tuples(st.integers(1, 12), st.integers(1, 12), st.just(3))),
-                         max_size=3)
-header_kw = dict(seq=u63, stamp_ns=u63, source=st.text(max_size=128))
-
-
-def _quat():
-    return hnp.arrays(np.float64, 4, elements=st.floats(-1, 1, allow_nan=False)).filter(
-        lambda q: np.linalg.norm(q) > 0.1).map(lambda q: q / np.linalg.norm(q))
-
-
-hands = st.builds(HandInput, pos=hnp.arrays(np.float64, 3, elements=st.floats(-10, 10, allow_nan=False)),
-                  quat_wxyz=_quat(), tracked=st.booleans(),
-                  fingers=hnp.arrays(np.float32, st.integers(1, 32), elements=st.floats(0, 1, width=32)))
-
-STRATEGIES = {
-    Observation: st.builds(Observation.create, robot_id=ids, step=st.integers(0, 1 << 40), q=vec24, dq=vec24,
-                           last_command=vec24, images=images, instruction=st.text(max_size=300),
-                           mode=st.sampled_from(["idle", "policy", "teleop", "hold", "stopped"]), **header_kw),
-    ActionChunk: st.builds(ActionChunk.create, robot_id=ids, obs_seq=u63, obs_stamp_ns=u63,
-                           actions=hnp.arrays(np.float32, st.tuples(st.integers(1, 64), st.just(24)), elements=finite),
-                           dt=st.floats(1e-3, 1.0), policy_id=text, **header_kw),
-    JointCommand: st.builds(JointCommand.create, robot_id=ids, q_target=vec24, **header_kw),
-    TakeoverEvent: st.builds(TakeoverEvent.create, robot_id=ids,
-                             kind=st.sampled_from(["request", "engaged", "released", "rejected"]), reason=text,
-                             operator_id=st.text(max_size=64), **header_kw),
-    OperatorInput: st.builds(OperatorInput.create, operator_id=ids, left=hands, right=hands,
-                             buttons=st.dictionaries(st.text(max_size=32), st.floats(-1, 1), max_size=8), **header_kw),
-    RobotStatus: st.builds(RobotStatus.create, robot_id=ids,
-                           mode=st.sampled_from(["idle", "policy", "teleop", "hold", "stopped"]), tick=u63,
-                           active_chunk_seq=st.none() | u63, safety=st.builds(SafetyFlags),
-                           counters=st.dictionaries(st.text(max_size=64), u63, max_size=8), **header_kw),
-}
+# shared.arrays finds an Inf by a dot product with zeros and silences numpy's warning; pytest resets that filter
+pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered in dot:RuntimeWarning")
 
 
 @pytest.mark.parametrize("msg_type", list(STRATEGIES), ids=lambda t: t.__name__)
