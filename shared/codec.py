@@ -17,7 +17,10 @@ models, without pydantic's per-field overhead), and anything it does not vouch f
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+import threading
+import types
+import typing
+from typing import Annotated, Any, Literal, TypeVar
 
 import msgpack
 import numpy as np
@@ -61,38 +64,94 @@ def encode_image(img: np.ndarray | EncodedImage, image_format: str = "jpeg", jpe
             b"shape": list(img.shape)}
 
 
-def _dump(model: BaseModel) -> dict:
-    """A model's fields as a dict under their wire names (what model_dump(by_alias=True) gives, without its cost)."""
+def _dump(model: BaseModel, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
+    """A model's fields as a dict under their wire names, arrays as ndarray maps and image fields encoded (what
+    model_dump(by_alias=True) gives, without its cost): by one generated function per model class."""
     cls = type(model)
-    aliases = _ALIASES.get(cls)
-    if aliases is None:
-        aliases = _ALIASES[cls] = {n: f.serialization_alias or f.alias or n for n, f in cls.model_fields.items()}
+    dump = _DUMPERS.get(cls)
+    if dump is None:
+        dump = _DUMPERS[cls] = _dumper(cls)
+    return dump(model, image_format, jpeg_quality)
+
+
+_DUMPERS: dict[type, Any] = {}
+_SCALARS = (int, float, str, bool, type(None))
+
+
+def _dumper(cls: type[BaseModel]):
+    """``dump(model, image_format, jpeg_quality) -> dict`` for ``cls``: one dict display of its fields."""
+    ns: dict[str, Any] = {"ndarray": np.ndarray, "nd": pack_ndarray, "value": _wire_value, "images": _wire_images}
+    items = []
+    for i, (name, f) in enumerate(cls.model_fields.items()):
+        key, ann, x = f.serialization_alias or f.alias or name, f.annotation, f"d[{name!r}]"
+        if name in getattr(cls, "IMAGE_FIELDS", ()):
+            expr = f"images({x}, fmt, quality)"
+        elif ann is np.ndarray:
+            expr = f"nd(x) if type(x := {x}) is ndarray else value(x, fmt, quality)"
+        elif isinstance(ann, type) and issubclass(ann, BaseModel):
+            ns[f"cls_{i}"] = ann
+            expr = f"dump(x, fmt, quality) if type(x := {x}) is cls_{i} else value(x, fmt, quality)"
+        elif _plain(ann):
+            expr = x  # ints, floats, strs, literals, and dicts of them travel as they are
+        else:
+            expr = f"value({x}, fmt, quality)"
+        items.append(f"        {key!r}: {expr},")
+    text = "def dump_model(m, fmt, quality):\n    d = m.__dict__\n    return {\n" + "\n".join(items) + "\n    }\n"
+    ns["dump"] = _dump
+    exec(compile(text, f"<dump of {cls.__name__}>", "exec"), ns)  # noqa: S102 (our own source)
+    return ns["dump_model"]
+
+
+def _plain(ann: Any) -> bool:
+    origin = typing.get_origin(ann)
+    if origin is Annotated:
+        return _plain(typing.get_args(ann)[0])
+    if origin is Literal:
+        return True
+    if origin in (typing.Union, types.UnionType, dict):
+        return all(_plain(a) for a in typing.get_args(ann))
+    return ann in _SCALARS
+
+
+def _wire_value(v: Any, image_format: str, jpeg_quality: int) -> Any:
+    """A field value of no declared wire form (or not of its declared type): models dumped, arrays packed."""
+    if isinstance(v, BaseModel):
+        return _dump(v, image_format, jpeg_quality)
+    if type(v) is np.ndarray:
+        return pack_ndarray(v)
+    if type(v) is list:
+        return [_wire_value(x, image_format, jpeg_quality) for x in v]
+    return v
+
+
+def _wire_images(images: Any, image_format: str, jpeg_quality: int) -> dict:
+    items = images._items if isinstance(images, ImageSet) else images
     out = {}
-    for name, value in model.__dict__.items():
-        if isinstance(value, BaseModel):
-            value = _dump(value)
-        elif type(value) is list:
-            value = [_dump(v) if isinstance(v, BaseModel) else v for v in value]
-        out[aliases[name]] = value
+    for k, img in items.items():
+        if type(img) is EncodedImage and img.format == image_format:  # as received: the same bytes
+            out[k] = {b"__image__": img.format, b"data": img.data, b"shape": list(img.shape)}
+        else:
+            out[k] = encode_image(img, image_format, jpeg_quality)
     return out
 
 
-_ALIASES: dict[type, dict[str, str]] = {}
-
-
 def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
-    """The msgpack-ready dict of a message (images encoded)."""
-    d = _dump(msg)
-    for name in msg.IMAGE_FIELDS:
-        images = d[name]
-        raw = images._items if isinstance(images, ImageSet) else images
-        d[name] = {k: encode_image(v, image_format, jpeg_quality) for k, v in raw.items()}
-    return d
+    """The msgpack-ready dict of a message (arrays as ndarray maps, images encoded)."""
+    return _dump(msg, image_format, jpeg_quality)
+
+
+_PACKERS = threading.local()
 
 
 def packb(obj: Any) -> bytes:
     """msgpack bytes of plain data (dicts, lists, scalars, numpy arrays in the openpi convention). No schema."""
-    return msgpack.packb(obj, default=_default, use_bin_type=True)
+    packer = getattr(_PACKERS, "packer", None)
+    if packer is None:  # one per thread, its buffer reused (given up after a large message, to free it)
+        packer = _PACKERS.packer = msgpack.Packer(default=_default, use_bin_type=True, autoreset=True)
+    out = packer.pack(obj)
+    if len(out) > 4 << 20:
+        _PACKERS.packer = None
+    return out
 
 
 def encode(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> bytes:

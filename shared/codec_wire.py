@@ -39,12 +39,17 @@ DEFAULT_LIMITS = Limits()
 
 
 def pack_ndarray(a: np.ndarray) -> dict:
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"unsupported dtype {a.dtype} (only bool/int/uint/float arrays travel)")
-    a = np.ascontiguousarray(a)
-    if a.dtype.byteorder == ">":
-        a = a.astype(a.dtype.newbyteorder("<"))
-    return {b"__ndarray__": True, b"data": a.tobytes(), b"dtype": a.dtype.str, b"shape": list(a.shape)}
+    wire_dtype = _WIRE_DTYPES.get(a.dtype)
+    if wire_dtype is None:
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"unsupported dtype {a.dtype} (only bool/int/uint/float arrays travel)")
+        a = a.astype(a.dtype.newbyteorder("<"))  # big-endian
+        wire_dtype = a.dtype.str
+    # tobytes() is C order whatever the layout
+    return {b"__ndarray__": True, b"data": a.tobytes(), b"dtype": wire_dtype, b"shape": list(a.shape)}
+
+
+_WIRE_DTYPES = {np.dtype(s): s for s in ALLOWED_DTYPES if s[0] in "<|"}
 
 
 def _key(m: dict, name: str, bname: bytes):

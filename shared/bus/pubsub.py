@@ -17,6 +17,7 @@ import zenoh
 
 from shared import codec
 from shared.errors import DecodeError
+from shared.kit import RateLimitedLog
 from shared.messages import Message
 
 M = TypeVar("M", bound=Message)
@@ -66,18 +67,6 @@ class SubscriberStats:
                 "last_error": self.last_error}
 
 
-class _LogLimiter:
-    """Logs the first few occurrences, then one in every ``every``."""
-
-    def __init__(self, first: int = 5, every: int = 100):
-        self.first, self.every, self.n = first, every, 0
-
-    def __call__(self, level: int, text: str, *args) -> None:
-        self.n += 1
-        if self.n <= self.first or self.n % self.every == 0:
-            log.log(level, text + (f" [{self.n} so far]" if self.n > self.first else ""), *args)
-
-
 class Subscriber(Generic[M]):
     """Calls ``callback(msg, key)`` for each valid message of ``msg_type`` on ``key`` (wildcards allowed)."""
 
@@ -86,34 +75,33 @@ class Subscriber(Generic[M]):
         self.key, self.msg_type, self.limits = key, msg_type, limits
         self.stats = SubscriberStats()
         self._callback = callback
-        self._log_bad, self._log_cb = _LogLimiter(), _LogLimiter()
+        self._log_bad, self._log_cb = RateLimitedLog(log), RateLimitedLog(log)
+        self._exact = "*" not in key and "$" not in key  # every sample's key is ours: no need to read it
         self._sub = session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
+        key = self.key if self._exact else str(sample.key_expr)
         try:
             msg = codec.decode(sample.payload.to_bytes(), self.msg_type, self.limits)
-        except DecodeError as e:
-            with self.stats._lock:
-                self.stats.rejected += 1
-                self.stats.last_error = f"{key}: {e}"
-            self._log_bad(logging.WARNING, "dropped bad %s on %s: %s", self.msg_type.__name__, key, e)
+        except Exception as e:  # noqa: BLE001 -- a bad sample (or a decoder bug) must not kill the subscriber
+            self._count_failure("rejected", f"{key}: {e}" if isinstance(e, DecodeError)
+                                else f"{key}: {type(e).__name__}: {e}")
+            if isinstance(e, DecodeError):
+                self._log_bad(logging.WARNING, "dropped bad %s on %s: %s", self.msg_type.__name__, key, e)
+            else:
+                self._log_bad(logging.ERROR, "decoder failure on %s: %r", key, e)
             return
-        except Exception as e:  # a decoder bug must not kill the subscriber either
-            with self.stats._lock:
-                self.stats.rejected += 1
-                self.stats.last_error = f"{key}: {type(e).__name__}: {e}"
-            self._log_bad(logging.ERROR, "decoder failure on %s: %r", key, e)
-            return
-        with self.stats._lock:
-            self.stats.received += 1
+        self.stats.received += 1  # only this subscriber's callback thread writes it
         try:
             self._callback(msg, key)
-        except Exception as e:
-            with self.stats._lock:
-                self.stats.callback_errors += 1
-                self.stats.last_error = f"{key}: callback {type(e).__name__}: {e}"
+        except Exception as e:  # noqa: BLE001
+            self._count_failure("callback_errors", f"{key}: callback {type(e).__name__}: {e}")
             self._log_cb(logging.ERROR, "callback for %s raised: %r", key, e)
+
+    def _count_failure(self, counter: str, error: str) -> None:
+        with self.stats._lock:
+            setattr(self.stats, counter, getattr(self.stats, counter) + 1)
+            self.stats.last_error = error
 
     def close(self) -> None:
         self._sub.undeclare()
