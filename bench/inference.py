@@ -15,7 +15,15 @@ Overhead = p50(transport) / p50(direct) - 1 (target <= 10 %); chunk latency targ
 For HTTP also a paired figure, free of model-time noise: per call, round trip minus the model time the server
 reports for that same call (header x-infer-ms), as a fraction of p50(direct).
 
-    .venv/bin/python bench/inference.py [--n 100]
+Websocket overhead (openpi protocol), free of model time: ``bench/openpi_servers.py`` runs our app
+(``create_app`` + ``serve_http``, as ``python -m services.inference`` serves it) and a bare reference server
+(``websockets`` + openpi_client's ``msgpack_numpy``: unpack -> infer -> pack), each in its own process with a
+zero-model policy (a fixed 50x24 chunk). The unmodified ``openpi_client`` ``WebsocketClientPolicy`` sends the same
+observation (state + three 240x320 cameras, raw arrays or ``shared.codec`` JPEG image maps) to each, interleaved; overhead per call
+= round trip - the model time the server reports (``server_timing.infer_ms``); medians. A second bare server
+gives the noise floor (bare vs bare). Target: ours <= 1.0x bare, raw and JPEG.
+
+    .venv/bin/python bench/inference.py [--n 100] [--ws-n 300]
 Last line: one JSON object of the figures.
 """
 
@@ -38,6 +46,7 @@ sys.path.insert(0, str(REPO))
 import httpx  # noqa: E402
 from _common import free_port, pct, scene  # noqa: E402
 import torch  # noqa: E402
+from openpi_client.websocket_client_policy import WebsocketClientPolicy  # noqa: E402
 
 from services.inference.policy import LocalModelPolicy  # noqa: E402
 from shared import codec  # noqa: E402
@@ -47,16 +56,53 @@ from shared.keys import Keys  # noqa: E402
 from shared.messages import ActionChunk, Observation  # noqa: E402
 
 
-def start(args: list[str], env: dict) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-m", *args], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+def start(args: list[str], env: dict | None = None) -> subprocess.Popen:
+    """``python ARGS`` from the repo root, returned once it printed its READY line."""
+    proc = subprocess.Popen([sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
     for _ in range(50):
         line = proc.stdout.readline()
         if "READY" in line:
+            proc.ready = line.split()[-1]
             return proc
         if not line:
             break
     proc.kill()
-    raise RuntimeError(f"{args[0]} did not start")
+    raise RuntimeError(f"{' '.join(args)} did not start")
+
+
+def ws_overhead(frames: dict, q: np.ndarray, n: int, warmup: int = 20) -> dict:
+    """Per-call websocket overhead (round trip - server-reported model time) of our server vs the bare one."""
+    jpeg = {c: codec.encode_image(f, "jpeg") for c, f in frames.items()}  # shared.codec's image map
+    servers = {"ours": "ours", "bare": "bare", "bare2": "bare"}
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for name, kind in servers.items():
+            procs[name] = start([str(REPO / "bench" / "openpi_servers.py"), kind])
+        clients = {k: WebsocketClientPolicy(p.ready) for k, p in procs.items()}
+        calls = [(k, fmt) for k in clients for fmt in ("raw", "jpeg")]
+        over: dict[tuple[str, str], list[float]] = {c: [] for c in calls}
+        for i in range(warmup + n):
+            for k, fmt in calls if i % 2 == 0 else reversed(calls):
+                obs = {"state": q, "images": frames if fmt == "raw" else jpeg, "prompt": "put the cup on the plate",
+                       "robot_id": "bench", "step": i, "seq": i}
+                t0 = time.perf_counter()
+                out = clients[k].infer(obs)
+                dt = time.perf_counter() - t0
+                if i >= warmup:
+                    over[(k, fmt)].append(dt - out["server_timing"]["infer_ms"] / 1e3)
+    finally:
+        for p in procs.values():
+            p.terminate()
+            p.wait(10)
+    out: dict = {"ws_n": n}
+    for fmt in ("raw", "jpeg"):
+        ours, bare, bare2 = (pct(over[(k, fmt)], 50) for k in servers)
+        out.update({f"ws_overhead_ms_{fmt}": round(ours, 3), f"bare_overhead_ms_{fmt}": round(bare, 3),
+                    f"ratio_{fmt}": round(ours / bare, 3), f"noise_ratio_bare2_{fmt}": round(bare2 / bare, 3)})
+        print(f"websocket {fmt:<4} overhead p50: ours {ours:.3f} ms, bare {bare:.3f} ms -> {ours / bare:.2f}x "
+              f"(bare vs bare {bare2 / bare:.2f}x){'' if ours <= bare else '  [misses <= 1.0x]'}")
+    out["ws_overhead_ok"] = out["ratio_raw"] <= 1.0 and out["ratio_jpeg"] <= 1.0
+    return out
 
 
 class ZenohClient:
@@ -93,19 +139,25 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=100, help="measured rounds (one call of each kind per round)")
     ap.add_argument("--warmup", type=int, default=5)
+    ap.add_argument("--ws-n", type=int, default=300, help="websocket rounds (one call per server and format)")
+    ap.add_argument("--ws-only", action="store_true", help="only the websocket comparison")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     frames = {c: scene(rng) for c in ("top", "wrist_left", "wrist_right")}
     q = (REST + rng.normal(0, 0.05, 24)).astype(np.float32)
+    ws = ws_overhead(frames, q, args.ws_n)
+    if args.ws_only:
+        print(json.dumps(ws))
+        return
     zport, hport = free_port(), free_port()
     env = dict(os.environ, EW2D_ZENOH_MODE="client", EW2D_ZENOH_CONNECT=f"tcp/127.0.0.1:{zport}",
                EW2D_ZENOH_MULTICAST="false", EW2D_KEY_PREFIX="ew2d", EW2D_INFER_TORCH_THREADS="1")
     os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
-    router = start(["shared.bus", "--listen", f"tcp/127.0.0.1:{zport}"], env)
+    router = start(["-m", "shared.bus", "--listen", f"tcp/127.0.0.1:{zport}"], env)
     server = None
     try:
-        server = start(["services.inference", "--port", str(hport), "--seed", "0", "--instance", "bench"], env)
+        server = start(["-m", "services.inference", "--port", str(hport), "--seed", "0", "--instance", "bench"], env)
         policy = LocalModelPolicy.fresh("cpu-small", seed=0, device="cpu")
         seq = [0]
 
@@ -206,6 +258,7 @@ def main() -> None:
     out["chunk_p95_ok"] = out["direct_p95_ms"] <= 50.0
     out["http_overhead_ok"] = out["http_raw_overhead_ratio"] <= 0.10
     out["zenoh_overhead_ok"] = out["zenoh_jpeg_overhead_ratio"] <= 0.10
+    out.update(ws)
     print(json.dumps(out))
 
 

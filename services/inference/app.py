@@ -1,180 +1,208 @@
 """HTTP + websocket adapter (FastAPI) over a PolicyHost. Thin: decode, call the host, encode.
 
-    GET  /healthz            liveness (no auth)
+    GET  /healthz            liveness and the bus state (no auth)
     GET  /metrics            Prometheus text (no auth)
     GET  /v1/metadata        the policy's metadata
-    POST /v1/act             Observation (msgpack: Content-Type application/msgpack, or JSON) -> ActionChunk
-                             (msgpack when the request was msgpack or Accept asks for it, JSON otherwise)
+    POST /v1/act             an observation -> ActionChunk. Body: JSON (default) or msgpack (Content-Type
+                             application/msgpack); either the plain openpi keys (``state``, ``images``, ``prompt``,
+                             ...: see ``openpi_wire``) or a full ``Observation`` (it has a "header"). Answer: msgpack
+                             when the request was msgpack or Accept asks for it, JSON otherwise; 422 naming the field
     POST /v1/checkpoint      {"path": "..."}: load a checkpoint and swap it in without a restart
     POST /v1/reset           policy.reset()
     WS   /  and  /ws         the openpi-client websocket protocol (see ``openpi_wire``)
 
 With ``api_key`` set, every route but /healthz and /metrics needs ``Authorization: Api-Key <key>`` (or
 ``Bearer <key>``); a websocket without it is refused at the handshake (HTTP 403).
+
+A request is decoded, validated, answered and encoded in one piece of work, run on the event loop when the host's
+policy is quick (``PolicyHost.quick``) and the payload small, on a worker thread otherwise.
 """
 
 from __future__ import annotations
 
-import hmac
 import logging
 import time
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Callable
 
 from anyio import to_thread
-from fastapi import FastAPI, HTTPException, Request, Response, WebSocket, WebSocketDisconnect
-from pydantic import BaseModel, ValidationError
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response, WebSocket
+from pydantic import BaseModel
 
 from shared import codec
 from shared.errors import DecodeError
 from shared.messages import ActionChunk, Observation
 from services.inference.host import PolicyHost
-from services.inference.openpi_wire import observation_from_dict, response_dict
-from services.inference.policy import ObservationError
+from services.inference.openpi_wire import decode_body, decode_msgpack, response_dict
+from services.kit import api_key_dependency, websocket_authorized
 
 log = logging.getLogger("ew2d.inference.http")
 MSGPACK_TYPES = ("application/msgpack", "application/x-msgpack", "application/vnd.msgpack")
+INLINE_MAX_BYTES = 2 << 20  # larger msgpack payloads are decoded on a worker thread whatever the policy
+INLINE_MAX_JSON_BYTES = 64 << 10  # JSON parses ~100x slower than msgpack
 
 
-def pack(obj: Any) -> bytes:
-    return codec.packb(obj)
+def _host(request: Request) -> PolicyHost:
+    return request.app.state.host
+
+
+def _ws_host(ws: WebSocket) -> PolicyHost:
+    return ws.app.state.host
+
+
+Host = Annotated[PolicyHost, Depends(_host)]
 
 
 class CheckpointRequest(BaseModel):
     path: str
 
 
-def _authorized(header: str | None, api_key: str | None) -> bool:
-    if not api_key:
-        return True
-    if not header or " " not in header:
-        return False
-    scheme, _, token = header.partition(" ")
-    return scheme.lower() in ("api-key", "bearer") and hmac.compare_digest(token.strip(), api_key)
+async def run_work(host: PolicyHost, work: Callable[[], Any], small: bool) -> Any:
+    """``work()`` on the event loop for a quick policy and a small payload, else on a worker thread."""
+    if small and host.quick:
+        return work()
+    return await to_thread.run_sync(work)
 
 
-def _decode_observation(body: bytes, content_type: str) -> Observation:
-    if content_type in MSGPACK_TYPES:
-        return codec.decode(body, Observation)
-    try:
-        return Observation.model_validate_json(body)
-    except ValidationError as e:
-        err = e.errors()[0]
-        field = ".".join(str(p) for p in err["loc"]) or "body"
-        raise DecodeError(field, err["msg"]) from None
+# ------------------------------------------------------------------------------------------------ no auth
+health = APIRouter()
 
 
-def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root: Path | None = None) -> FastAPI:
-    app = FastAPI(title="EgoWild2Dex inference", version="1")
+@health.get("/healthz")
+def healthz(request: Request, host: Host) -> dict:
+    md, bus_state = host.metadata, request.app.state.bus_state
+    return {"status": "ok", "policy_id": md.get("policy_id"), "trained": md.get("trained"),
+            "bus": bus_state() if bus_state is not None else "disabled"}
 
-    def auth(request: Request) -> None:
-        if not _authorized(request.headers.get("authorization"), api_key):
-            raise HTTPException(401, detail="authorization: missing or wrong API key (Authorization: Api-Key <key>)")
 
-    @app.get("/healthz")
-    def healthz() -> dict:
-        md = host.metadata
-        return {"status": "ok", "policy_id": md.get("policy_id"), "trained": md.get("trained")}
+@health.get("/metrics")
+def metrics(host: Host) -> Response:
+    return Response(host.metrics.render(), media_type="text/plain; version=0.0.4")
 
-    @app.get("/metrics")
-    def metrics() -> Response:
-        return Response(host.metrics.render(), media_type="text/plain; version=0.0.4")
 
-    @app.get("/v1/metadata")
-    def metadata(request: Request) -> dict:
-        auth(request)
-        return host.metadata
+# ------------------------------------------------------------------------------------------------ /v1 (auth)
+v1 = APIRouter(prefix="/v1")
 
-    @app.post("/v1/act")
-    async def act(request: Request) -> Response:
-        t0 = time.perf_counter()
-        auth(request)
-        ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
-        if ctype not in MSGPACK_TYPES and ctype != "application/json":
-            raise HTTPException(415, detail=f"content-type: {ctype!r} unsupported; use application/msgpack or "
-                                            "application/json")
-        as_msgpack = ctype in MSGPACK_TYPES or any(t in request.headers.get("accept", "") for t in MSGPACK_TYPES)
-        body = await request.body()
 
-        def work() -> tuple[bytes, ActionChunk, float]:
-            obs = _decode_observation(body, ctype)
-            chunk, infer_s = host.act(obs, "http")
-            data = codec.encode(chunk) if as_msgpack else chunk.model_dump_json(by_alias=True).encode()
-            return data, chunk, infer_s
+@v1.get("/metadata")
+def metadata(host: Host) -> dict:
+    return host.metadata
 
+
+@v1.post("/act")
+async def act(request: Request, host: Host) -> Response:
+    t0 = time.perf_counter()
+    ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    if ctype not in MSGPACK_TYPES and ctype != "application/json":
+        raise HTTPException(415, detail=f"content-type: {ctype!r} unsupported; use application/msgpack or "
+                                        "application/json")
+    fmt = "msgpack" if ctype in MSGPACK_TYPES else "json"
+    as_msgpack = fmt == "msgpack" or any(t in request.headers.get("accept", "") for t in MSGPACK_TYPES)
+    body = await request.body()
+    small = len(body) <= (INLINE_MAX_BYTES if fmt == "msgpack" else INLINE_MAX_JSON_BYTES)
+
+    def work() -> tuple[bytes, ActionChunk, float]:
         try:
-            data, chunk, infer_s = await to_thread.run_sync(work)
-        except ObservationError as e:
-            raise HTTPException(422, detail=str(e)) from None
-        except DecodeError as e:
+            obs = decode_body(body, fmt)
+        except DecodeError:
             host.bad_input("http")
-            raise HTTPException(422, detail=str(e)) from None
-        except Exception as e:
-            log.exception("inference failed")
-            raise HTTPException(500, detail=f"inference failed: {type(e).__name__}: {e}") from None
-        host.finished("http", time.perf_counter() - t0, chunk.obs_stamp_ns)
-        return Response(data, media_type=MSGPACK_TYPES[0] if as_msgpack else "application/json",
-                        headers={"x-infer-ms": f"{infer_s * 1e3:.3f}"})
+            raise
+        chunk, infer_s = host.act(obs, "http")  # counts its own bad_input / error outcomes
+        data = codec.encode(chunk) if as_msgpack else chunk.model_dump_json(by_alias=True).encode()
+        return data, chunk, infer_s
 
-    @app.post("/v1/checkpoint")
-    async def swap_checkpoint(req: CheckpointRequest, request: Request) -> dict:
-        auth(request)
-        path = Path(req.path).expanduser().resolve()
-        if checkpoint_root is not None and not path.is_relative_to(Path(checkpoint_root).resolve()):
-            raise HTTPException(403, detail=f"path: outside the allowed checkpoint root {checkpoint_root}")
-        try:
-            return await to_thread.run_sync(host.load, str(path))
-        except (ValueError, OSError) as e:  # CheckpointError is a ValueError
-            raise HTTPException(400, detail=f"path: {e}") from None
+    try:
+        data, chunk, infer_s = await run_work(host, work, small)
+    except DecodeError as e:
+        raise HTTPException(422, detail=str(e)) from None
+    except Exception as e:
+        log.exception("inference failed")
+        raise HTTPException(500, detail=f"inference failed: {type(e).__name__}: {e}") from None
+    host.finished("http", time.perf_counter() - t0, chunk.obs_stamp_ns)
+    return Response(data, media_type=MSGPACK_TYPES[0] if as_msgpack else "application/json",
+                    headers={"x-infer-ms": f"{infer_s * 1e3:.3f}"})
 
-    @app.post("/v1/reset")
-    def reset(request: Request) -> dict:
-        auth(request)
-        host.reset()
-        return {"status": "ok"}
 
-    async def openpi_ws(ws: WebSocket) -> None:
-        if not _authorized(ws.headers.get("authorization"), api_key):
-            await ws.close(code=1008, reason="missing or wrong API key")
+@v1.post("/checkpoint")
+async def swap_checkpoint(req: CheckpointRequest, request: Request, host: Host) -> dict:
+    root = request.app.state.checkpoint_root
+    path = Path(req.path).expanduser().resolve()
+    if root is not None and not path.is_relative_to(Path(root).resolve()):
+        raise HTTPException(403, detail=f"path: outside the allowed checkpoint root {root}")
+    try:
+        return await to_thread.run_sync(host.load, str(path))
+    except (ValueError, OSError) as e:  # CheckpointError is a ValueError
+        raise HTTPException(400, detail=f"path: {e}") from None
+
+
+@v1.post("/reset")
+def reset(host: Host) -> dict:
+    host.reset()
+    return {"status": "ok"}
+
+
+# ------------------------------------------------------------------------------------------------ websocket
+openpi = APIRouter()
+
+
+Answer = tuple[bytes | str, ActionChunk | None, Observation | None]
+
+
+def answer_frame(host: PolicyHost, data: bytes, prev_total_s: float | None) -> Answer:
+    """One openpi frame -> (reply, chunk, observation): the msgpack reply, or the error text the client raises
+    (chunk None). The observation comes back so the caller releases its buffers after sending the reply."""
+    try:
+        obs = decode_msgpack(data)
+    except DecodeError as e:
+        host.bad_input("websocket")
+        return f"bad observation: {e}", None, None
+    try:
+        chunk, infer_s = host.act(obs, "websocket")
+    except DecodeError as e:  # the policy's own check (missing camera, wrong size): counted by host.act
+        return f"bad observation: {e}", None, obs
+    except Exception as e:
+        log.exception("websocket inference failed")
+        return f"inference failed: {type(e).__name__}: {e}", None, obs
+    return codec.packb(response_dict(chunk, infer_s, prev_total_s)), chunk, obs
+
+
+@openpi.websocket("/")
+@openpi.websocket("/ws")
+async def openpi_ws(ws: WebSocket, host: Annotated[PolicyHost, Depends(_ws_host)]) -> None:
+    if not websocket_authorized(ws, ws.app.state.api_key):
+        await ws.close(code=1008, reason="missing or wrong API key")
+        return
+    await ws.accept()
+    await ws.send_bytes(codec.packb(host.metadata))
+    prev_total: float | None = None
+    while True:
+        msg = await ws.receive()
+        if msg["type"] == "websocket.disconnect":
             return
-        await ws.accept()
-        await ws.send_bytes(pack(host.metadata))
-        prev_total: float | None = None
-        while True:
-            try:
-                msg = await ws.receive()
-            except WebSocketDisconnect:
-                return
-            if msg["type"] == "websocket.disconnect":
-                return
-            t0 = time.perf_counter()
-            data = msg.get("bytes")
-            if data is None:
-                await ws.send_text("bad observation: frames must be binary msgpack maps")
-                continue
+        t0 = time.perf_counter()
+        data = msg.get("bytes")
+        if data is None:
+            await ws.send_text("bad observation: frames must be binary msgpack maps")
+            continue
+        reply, chunk, obs = await run_work(host, lambda: answer_frame(host, data, prev_total),
+                                             len(data) <= INLINE_MAX_BYTES)
+        if chunk is None:
+            await ws.send_text(reply)
+            continue
+        await ws.send_bytes(reply)
+        prev_total = time.perf_counter() - t0
+        del msg, data, obs  # free the frame's buffers while the client reads the reply, not after its next frame
+        host.finished("websocket", prev_total, chunk.obs_stamp_ns)
 
-            def work(data=data, prev=prev_total) -> tuple[bytes, ActionChunk]:
-                try:
-                    obs = observation_from_dict(codec.unpack(data))
-                except DecodeError:
-                    host.bad_input("websocket")
-                    raise
-                chunk, infer_s = host.act(obs, "websocket")
-                return pack(response_dict(chunk, infer_s, prev)), chunk
 
-            try:
-                out, chunk = await to_thread.run_sync(work)
-            except DecodeError as e:
-                await ws.send_text(f"bad observation: {e}")
-                continue
-            except Exception as e:
-                log.exception("websocket inference failed")
-                await ws.send_text(f"inference failed: {type(e).__name__}: {e}")
-                continue
-            await ws.send_bytes(out)
-            prev_total = time.perf_counter() - t0
-            host.finished("websocket", prev_total, chunk.obs_stamp_ns)
-
-    app.add_api_websocket_route("/", openpi_ws)
-    app.add_api_websocket_route("/ws", openpi_ws)
+def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root: Path | None = None,
+               bus_state: Callable[[], str] | None = None) -> FastAPI:
+    """The app over ``host``; ``bus_state()`` ("connected" | "connecting") is reported by /healthz (none:
+    "disabled")."""
+    app = FastAPI(title="EgoWild2Dex inference", version="1")
+    app.state.host, app.state.api_key = host, api_key
+    app.state.checkpoint_root, app.state.bus_state = checkpoint_root, bus_state
+    app.include_router(health)
+    app.include_router(v1, dependencies=[Depends(api_key_dependency(api_key))])
+    app.include_router(openpi)
     return app

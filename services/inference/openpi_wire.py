@@ -1,4 +1,5 @@
-"""The openpi-client websocket protocol, as data: observation dicts in, response dicts out.
+"""The openpi-client websocket protocol and the plain ``/v1/act`` body, as data: observation dicts in, response
+dicts out. Transport-free: ``app`` moves the bytes.
 
 Protocol (openpi ``WebsocketPolicyServer`` / ``openpi_client.WebsocketClientPolicy``): on connect the server sends
 the policy metadata (a msgpack map); then each binary frame from the client is one msgpack observation dict
@@ -8,50 +9,55 @@ the policy metadata (a msgpack map); then each binary frame from the client is o
 
 Observation keys (anything else is rejected, so typos surface):
 
-    state         float[24]   required  measured joint state q, layout of paper eq. 5
+    state         float[24]   required  measured joint state q, layout of paper eq. (6)
                                         [left_arm 6 rad, left_hand 6 in [0,1], right_arm 6, right_hand 6]
-    images        {camera: uint8 (H, W, 3) RGB}  required: top, wrist_left, wrist_right (240x320 by default)
+    images        {camera: image}   required: top, wrist_left, wrist_right (240x320 by default); an image is
+                              a uint8 (H, W, 3) RGB array (an ndarray, or nested lists in JSON), the JPEG/PNG file's
+                              bytes (msgpack bin), its base64 text (JSON; a ``data:image/...;base64,`` prefix is
+                              allowed), or ``shared.codec``'s image map. Compressed images are decoded only when the
+                              policy reads them.
     prompt        str         optional  the language instruction (default "")
     robot_id      str         optional  default "openpi"
     step          int         optional  the robot's control step (default 0)
     dq            float[24]   optional  default zeros
     last_command  float[24]   optional  default = state
     seq, stamp_ns int         optional  echoed back as obs_seq / obs_stamp_ns (default 0 / now)
+
+``POST /v1/act`` takes the same dict as JSON or msgpack, or a full ``Observation`` (recognised by its "header").
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
+import json
 import time
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
 
+from shared import codec
+from shared.codec_fast import Bail
+from shared.errors import DecodeError
+from shared.images import EncodedImage, image_header_shape
 from shared.messages import ActionChunk, Observation
 from services.inference.policy import ObservationError
 
 KEYS = ("state", "images", "prompt", "robot_id", "step", "dq", "last_command", "seq", "stamp_ns")
 _FIELD_TO_KEY = {"q": "state", "instruction": "prompt"}
+_MAGIC = ((b"\xff\xd8", "jpeg"), (b"\x89PNG\r\n\x1a\n", "png"))
+_SCHEMA = {"name": Observation.SCHEMA, "version": Observation.VERSION}
+_ZEROS = np.zeros(24, np.float32)
+_ZEROS.setflags(write=False)
+_FAST = codec.fast_path(Observation)  # the compiled check of the schema (None if the codec has none for it)
 
 
-def observation_from_dict(d: Any) -> Observation:
-    """An openpi observation dict -> a validated Observation; ObservationError names the bad key."""
-    if not isinstance(d, dict):
-        raise ObservationError("observation", "must be a map", type(d).__name__)
-    unknown = sorted(str(k) for k in d if k not in KEYS)
-    if unknown:
-        raise ObservationError(unknown[0], f"unknown observation key; valid: {', '.join(KEYS)}")
-    for key in ("state", "images"):
-        if key not in d:
-            raise ObservationError(key, "missing (required)")
-    state = d["state"]
-    try:
-        return Observation.create(
-            seq=d.get("seq", 0), stamp_ns=d.get("stamp_ns") or time.time_ns(), source="openpi",
-            robot_id=d.get("robot_id", "openpi"), step=d.get("step", 0), q=state,
-            dq=d.get("dq", np.zeros(24, np.float32)), last_command=d.get("last_command", state),
-            images=d["images"], instruction=d.get("prompt", ""), mode="policy",
-        )
+def observation_from_dict(d: Any, source: str = "openpi") -> Observation:
+    """An openpi observation dict (arrays revived) -> a validated Observation; ObservationError names the bad key."""
+    check_keys(d)
+    try:  # one validation pass, header included
+        return Observation.model_validate(_as_observation(d, source, plain_images(d["images"])))
     except ValidationError as e:
         err = e.errors()[0]
         loc = [str(p) for p in err["loc"]]
@@ -60,6 +66,96 @@ def observation_from_dict(d: Any) -> Observation:
         if loc:
             loc[0] = _FIELD_TO_KEY.get(loc[0], loc[0])
         raise ObservationError(".".join(loc) or "observation", err["msg"], _shown(err.get("input"))) from None
+
+
+def decode_msgpack(data: bytes, source: str = "openpi") -> Observation:
+    """msgpack bytes -- the openpi keys, or a full Observation (it has a "header") -> Observation.
+
+    The codec's compiled check (``codec.fast_path``) runs on the raw map first; anything it does not vouch for
+    (an error, a float64 state, an image as file bytes, ...) is parsed again and takes the pydantic path, whose
+    error names the field. Both accept and reject the same payloads."""
+    raw = codec.unpack_plain(data)
+    full = type(raw) is dict and "header" in raw
+    if _FAST is not None and type(raw) is dict:
+        try:
+            if full:
+                return _FAST(raw)
+            check_keys(raw)
+            return _FAST(_as_observation(raw, source, raw["images"]))
+        except Bail:
+            pass
+    d = codec.unpack(data)
+    return codec.validate(d, Observation) if full else observation_from_dict(d, source)
+
+
+def check_keys(d: Any) -> None:
+    """ObservationError unless ``d`` is a map of known openpi keys with the required ones."""
+    if type(d) is not dict:
+        raise ObservationError("observation", "must be a map", type(d).__name__)
+    unknown = [k for k in d if k not in KEYS]
+    if unknown:
+        raise ObservationError(sorted(map(str, unknown))[0], f"unknown observation key; valid: {', '.join(KEYS)}")
+    for key in ("state", "images"):
+        if key not in d:
+            raise ObservationError(key, "Field required")
+
+
+def _as_observation(d: dict, source: str, images: Any) -> dict:
+    """The Observation wire map of an openpi dict (header built here; defaults filled in)."""
+    state = d["state"]
+    header = {"schema": _SCHEMA, "seq": d.get("seq", 0), "stamp_ns": d.get("stamp_ns") or time.time_ns(),
+              "source": source}
+    return {"header": header, "robot_id": d.get("robot_id", "openpi"), "step": d.get("step", 0), "q": state,
+            "dq": d.get("dq", _ZEROS), "last_command": d.get("last_command", state), "images": images,
+            "instruction": d.get("prompt", ""), "mode": "policy"}
+
+
+def plain_images(images: Any) -> Any:
+    """Compressed images given as file bytes or base64 text -> ``EncodedImage`` (header checked, pixels lazy);
+    arrays, nested lists and codec image maps pass through to the schema's own validation."""
+    if type(images) is not dict:
+        return images  # the schema names it: "images: Input should be a valid dictionary"
+    out = dict(images)
+    for name, v in images.items():
+        if isinstance(v, str):
+            out[name] = _compressed(_unbase64(v, f"images.{name}"), f"images.{name}")
+        elif isinstance(v, (bytes, bytearray)):
+            out[name] = _compressed(bytes(v), f"images.{name}")
+    return out
+
+
+def _unbase64(text: str, field: str) -> bytes:
+    if text.startswith("data:"):
+        text = text.partition(",")[2]
+    try:
+        return base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise ObservationError(field, "not a JPEG/PNG image: a string must be the base64 of the file's bytes",
+                               f"{len(text)} characters") from None
+
+
+def _compressed(data: bytes, field: str) -> EncodedImage:
+    fmt = next((f for magic, f in _MAGIC if data.startswith(magic)), None)
+    head = image_header_shape(data, fmt) if fmt else None
+    if head is None:
+        raise ObservationError(field, "not a JPEG/PNG image (no JPEG or PNG header)", f"{len(data)} bytes")
+    return EncodedImage(data, fmt, (head[0], head[1], 3), field)
+
+
+def decode_body(body: bytes, fmt: str, source: str = "http") -> Observation:
+    """A ``/v1/act`` body (``fmt`` "msgpack" or "json") -> Observation: a full Observation when it carries a
+    "header", else the plain openpi keys. DecodeError names the field."""
+    if fmt == "msgpack":
+        return decode_msgpack(body, source)
+    try:
+        d = json.loads(body)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DecodeError("payload", f"not valid JSON ({e})") from None
+    if type(d) is dict and "header" in d:
+        if "images" in d:
+            d["images"] = plain_images(d["images"])
+        return codec.validate(d, Observation)
+    return observation_from_dict(d, source)
 
 
 def _shown(v: Any) -> Any:

@@ -22,6 +22,7 @@ import torch
 from shared.action_layout import ACTION_DIM, CONTROL_DT, LOWER, NAMES, UPPER
 from shared.errors import DecodeError
 from shared.messages import ActionChunk, Observation
+from training.device import select_device
 from training.policy import PolicyModel, get_config, load_checkpoint
 from training.policy.encoders import resize_image
 
@@ -47,12 +48,6 @@ class Policy(Protocol):
     def infer(self, obs: Observation) -> ActionChunk: ...
 
     def reset(self) -> None: ...
-
-
-def select_device(name: str = "auto") -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 def noise_seed(base_seed: int, obs: Observation) -> int:
@@ -158,9 +153,10 @@ class LocalModelPolicy:
         return np.clip(out, LOWER32, UPPER32) if self.clip_actions else out
 
     def infer(self, obs: Observation) -> ActionChunk:
-        return ActionChunk.create(source=self.metadata["policy_id"][:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
+        pid = self.metadata["policy_id"]
+        return ActionChunk.create(source=pid[:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
                                   obs_stamp_ns=obs.header.stamp_ns, actions=self.actions(obs), dt=CONTROL_DT,
-                                  policy_id=self.metadata["policy_id"][:256])
+                                  policy_id=pid[:256])
 
     def reset(self) -> None:
         """Stateless between calls: nothing to reset."""

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import base64
+import threading
+
 import numpy as np
 
+from shared import codec
 from shared.action_layout import CONTROL_DT, HORIZON, REST
 from shared.messages import ActionChunk, Observation
 
@@ -46,3 +50,40 @@ class ScriptedExpert:
 
     def reset(self) -> None:
         self.resets += 1
+
+
+def plain_json(obs: Observation, image: str = "lists") -> dict:
+    """The plain /v1/act JSON body of ``obs``: images as nested lists, or ``base64-jpeg`` / ``base64-png`` of
+    ``shared.codec``'s encoding of them (so a full Observation sent with that image format decodes the same)."""
+    d = openpi_dict(obs)
+    d.update(state=obs.q.tolist(), dq=obs.dq.tolist(), last_command=obs.last_command.tolist())
+    if image == "lists":
+        d["images"] = {c: np.asarray(obs.images[c]).tolist() for c in obs.images}
+    else:
+        fmt = image.split("-")[1]
+        d["images"] = {c: base64.b64encode(codec.encode_image(obs.images[c], fmt)[b"data"]).decode()
+                       for c in obs.images}
+    return d
+
+
+class StepClock:
+    """A clock for PolicyHost: every reading advances by ``step`` seconds, so every call measures ``step``."""
+
+    def __init__(self, step: float):
+        self.t, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.t += self.step
+        return self.t
+
+
+class ThreadRecorder(ScriptedExpert):
+    """A ScriptedExpert that records the thread each call ran on."""
+
+    def __init__(self):
+        super().__init__()
+        self.threads: list[str] = []
+
+    def infer(self, obs: Observation) -> ActionChunk:
+        self.threads.append(threading.current_thread().name)
+        return super().infer(obs)

@@ -9,14 +9,15 @@ import msgpack
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 from openpi_client import msgpack_numpy
 
 from services.inference.app import create_app
-from services.inference.host import PolicyHost
+from services.inference.host import QUICK_CALLS, PolicyHost
 from services.inference.policy import LocalModelPolicy
 from shared import codec
 from shared.messages import ActionChunk
-from tests.inference.helpers import ScriptedExpert, make_obs, openpi_dict
+from tests.inference.helpers import ScriptedExpert, StepClock, ThreadRecorder, make_obs, openpi_dict
 from training.policy import save_checkpoint
 
 MP = {"content-type": "application/msgpack"}
@@ -121,6 +122,59 @@ def test_api_key_required_when_configured():
         assert c.get("/v1/metadata", headers={"authorization": "Api-Key s3cret"}).status_code == 200
         assert c.get("/v1/metadata", headers={"authorization": "Bearer s3cret"}).status_code == 200
         assert c.get("/healthz").status_code == 200
+        with pytest.raises(WebSocketDisconnect) as refused, c.websocket_connect("/"):
+            pass
+        assert refused.value.code == 1008
+        with c.websocket_connect("/ws", headers={"authorization": "Api-Key s3cret"}) as ws:
+            assert msgpack_numpy.unpackb(ws.receive_bytes())["policy_id"] == "scripted-hold"
+
+
+def test_healthz_reports_the_bus_state():
+    state = ["connecting"]
+    with TestClient(create_app(PolicyHost(ScriptedExpert()), bus_state=lambda: state[0])) as c:
+        assert c.get("/healthz").json()["bus"] == "connecting"
+        state[0] = "connected"
+        assert c.get("/healthz").json() == {"status": "ok", "policy_id": "scripted-hold", "trained": False,
+                                            "bus": "connected"}
+    with TestClient(create_app(PolicyHost(ScriptedExpert()))) as c:
+        assert c.get("/healthz").json()["bus"] == "disabled"
+
+
+@pytest.mark.parametrize("call_s, inline", [(1e-5, True), (5e-3, False)])
+def test_quick_policies_are_called_on_the_event_loop_others_on_a_worker(call_s, inline):
+    policy = ThreadRecorder()
+    host = PolicyHost(policy, clock=StepClock(call_s))  # every call measures call_s
+    with TestClient(create_app(host)) as c, c.websocket_connect("/") as ws:
+        ws.receive_bytes()
+        for i in range(QUICK_CALLS + 4):
+            ws.send_bytes(msgpack_numpy.packb(openpi_dict(make_obs(seq=i))))
+            assert msgpack_numpy.unpackb(ws.receive_bytes())["obs_seq"] == i
+        r = c.post("/v1/act", content=codec.encode(make_obs(seq=99)), headers=MP)
+        assert r.status_code == 200 and codec.decode(r.content, ActionChunk).obs_seq == 99
+    on_worker = [name == "AnyIO worker thread" for name in policy.threads]
+    assert all(on_worker[:QUICK_CALLS])  # not known to be quick yet: on a worker thread, as a slow policy
+    assert host.quick is inline and on_worker[QUICK_CALLS:] == [not inline] * 5
+    host.swap(ScriptedExpert())
+    assert not host.quick  # a new policy is timed afresh
+
+
+def test_websocket_keeps_compressed_images_compressed():
+    compressed: list[bool] = []
+
+    class Looker(ScriptedExpert):
+        def infer(self, obs):
+            compressed.extend(obs.images.encoded(c) is not None for c in obs.images)
+            return super().infer(obs)
+
+    obs = make_obs(seq=4)
+    as_maps = {c: codec.encode_image(obs.images[c], "jpeg") for c in obs.images}  # shared.codec's image map
+    as_files = {c: m[b"data"] for c, m in as_maps.items()}  # the JPEG files' bytes
+    with TestClient(create_app(PolicyHost(Looker()))) as c, c.websocket_connect("/") as ws:
+        ws.receive_bytes()
+        for images in (as_maps, as_files):
+            ws.send_bytes(msgpack_numpy.packb({**openpi_dict(obs), "images": images}))
+            assert msgpack_numpy.unpackb(ws.receive_bytes())["obs_seq"] == 4
+    assert compressed == [True] * 6
 
 
 def test_websocket_protocol_in_process():
