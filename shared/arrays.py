@@ -82,53 +82,63 @@ class ArraySpec:
 
 
 def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
-    """``from_wire`` of a spec, specialised to its shape: all dimensions fixed, only the first free, or any."""
+    """``from_wire`` of a spec, specialised to its shape: a vector of fixed length, a shape whose first dimension
+    alone is free (an (N, 24) chunk), or any. Each checks the map, then views the bytes, tests finiteness (a dot
+    product with zeros, see ``_all_finite``) and copies; the tail is written out in each, as it is the hot path."""
     dtype, finite, shape = spec.dtype, spec.finite, spec.shape
     wire_dtype, itemsize, frombuffer = dtype.str, dtype.itemsize, np.frombuffer
     lo, hi = spec.bounds or (0, 1 << 62)
 
-    zeros = np.zeros(math.prod(shape), dtype) if spec.fixed else None
+    if spec.fixed and len(shape) == 1:
+        want, nbytes, zeros = list(shape), shape[0] * itemsize, np.zeros(shape[0], dtype)
 
-    def array(data: bytes, dims: list, max_bytes: int) -> np.ndarray | None:
-        if len(data) > max_bytes:
-            return None
-        flat = frombuffer(data, dtype)
-        if finite and flat.dot(zeros if zeros is not None else _zeros(dtype, flat.size)) != 0:
-            return None  # NaN or Inf (see _all_finite)
-        return flat.copy() if len(dims) == 1 else flat.reshape(dims).copy()
-
-    if spec.fixed:
-        want, nbytes = list(shape), math.prod(shape) * itemsize
-
-        def fixed(m: dict, max_bytes: int) -> np.ndarray | None:
-            dims, data = m.get(b"shape"), m.get(b"data")
-            if (m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or dims != want
-                    or len(data) != nbytes or not _ints(dims)):
+        def vector(m: dict, max_bytes: int) -> np.ndarray | None:
+            data, dims = m.get(b"data"), m.get(b"shape")
+            if (type(data) is not bytes or len(data) != nbytes or m.get(b"dtype") != wire_dtype or dims != want
+                    or type(dims[0]) is not int or nbytes > max_bytes):
                 return None
-            return array(data, dims, max_bytes)
+            flat = frombuffer(data, dtype)
+            if finite and flat.dot(zeros) != 0:
+                return None  # NaN or Inf
+            return flat.copy()
 
-        return fixed
-    if shape[0] is None and None not in shape[1:]:
+        return vector
+    if shape and shape[0] is None and None not in shape[1:]:
         rest, row_bytes = list(shape[1:]), math.prod(shape[1:]) * itemsize
+        zeros: dict[int, np.ndarray] = {}  # by length: a chunk's length seldom changes
 
-        def first_free(m: dict, max_bytes: int) -> np.ndarray | None:  # an (N, 24) chunk
-            dims, data = m.get(b"shape"), m.get(b"data")
-            if (m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or not dims
+        def first_free(m: dict, max_bytes: int) -> np.ndarray | None:
+            data, dims = m.get(b"data"), m.get(b"shape")
+            if (type(data) is not bytes or m.get(b"dtype") != wire_dtype or type(dims) is not list or not dims
                     or type(h := dims[0]) is not int or not lo <= h <= hi or dims[1:] != rest or not _ints(dims)
-                    or len(data) != h * row_bytes):
+                    or len(data) != h * row_bytes or len(data) > max_bytes):
                 return None
-            return array(data, dims, max_bytes)
+            flat = frombuffer(data, dtype)
+            if finite:
+                z = zeros.get(flat.size)
+                if z is None:
+                    if len(zeros) >= 16:
+                        zeros.clear()
+                    z = zeros[flat.size] = np.zeros(flat.size, dtype)
+                if flat.dot(z) != 0:
+                    return None
+            return flat.reshape(dims).copy()
 
         return first_free
 
     def any_shape(m: dict, max_bytes: int) -> np.ndarray | None:
-        dims, data = m.get(b"shape"), m.get(b"data")
+        data, dims = m.get(b"data"), m.get(b"shape")
         if m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or len(dims) != len(shape):
             return None
         for got, want in zip(dims, shape):
             if type(got) is not int or (got != want if want is not None else not lo <= got <= hi):
                 return None
-        return array(data, dims, max_bytes) if len(data) == math.prod(dims) * itemsize else None
+        if len(data) != math.prod(dims) * itemsize or len(data) > max_bytes:
+            return None
+        flat = frombuffer(data, dtype)
+        if finite and flat.dot(_zeros(dtype, flat.size)) != 0:
+            return None
+        return flat.reshape(dims).copy()
 
     return any_shape
 

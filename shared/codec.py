@@ -207,6 +207,9 @@ _FAST: dict[Limits, dict[type, Any]] = {DEFAULT_LIMITS: {cls: compile_model(cls,
                                                           for cls in MESSAGE_TYPES.values()}}
 
 
+_DEFAULT_CHECKS = _FAST[DEFAULT_LIMITS]  # looked up without hashing the Limits dataclass on every decode
+
+
 def fast_path(cls: type[M], limits: Limits = DEFAULT_LIMITS):
     """The compiled fast check of ``cls``: raw (unrevived) map -> message, ``Bail`` when it does not vouch."""
     checks = _FAST.get(limits)
@@ -226,7 +229,7 @@ def decode(data: bytes, expected: type[M] | None = None, limits: Limits = DEFAUL
     name = schema.get("name") if type(schema) is dict else None
     cls = MESSAGE_TYPES.get(name) if type(name) is str else None
     if cls is not None and (expected is None or cls is expected):
-        check = _FAST[DEFAULT_LIMITS][cls] if limits is DEFAULT_LIMITS else fast_path(cls, limits)
+        check = _DEFAULT_CHECKS[cls] if limits is DEFAULT_LIMITS else fast_path(cls, limits)
         if check is not None:
             try:
                 return check(raw)

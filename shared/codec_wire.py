@@ -146,7 +146,7 @@ def unpack_plain(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
         raise DecodeError("payload", f"larger than the limit of {limits.max_payload_bytes} bytes", n)
     if n == 0:
         raise DecodeError("payload", "is empty")
-    if n <= limits.max_str_len and n <= limits.max_container_len:
+    if limits is DEFAULT_LIMITS and n <= 65536 or n <= limits.max_str_len and n <= limits.max_container_len:
         kw = _SMALL_KW  # no string or container can outgrow a payload this small: msgpack's own limit suffices
     else:
         kw = _KW.get(limits)

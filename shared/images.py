@@ -99,9 +99,10 @@ def encode_pixels(img: np.ndarray, fmt: str, jpeg_quality: int = 90) -> bytes:
 class EncodedImage:
     """Compressed bytes + declared shape; ``pixels()`` decodes once and caches."""
 
-    __slots__ = ("data", "format", "shape", "field", "_pixels")
+    __slots__ = ("data", "format", "shape", "_pixels")
 
     def __init__(self, data: bytes, fmt: str, shape: tuple[int, int, int], field: str = "image"):
+        """``field`` names the image in the errors of these checks."""
         if fmt != "jpeg" and fmt != "png":
             raise DecodeError(field, "unknown image format", fmt)
         if type(data) is not bytes:
@@ -122,34 +123,39 @@ class EncodedImage:
             raise DecodeError(field, f"not a {fmt} image (no readable header)", f"{len(data)} bytes")
         if head[0] != h or head[1] != w or (head[2] != 1 and head[2] != 3):
             raise DecodeError(field, f"{fmt} header says {head[0]}x{head[1]}x{head[2]}, declared", list(shape))
-        self.data, self.format, self.shape, self.field = data, fmt, shape, field
+        self.data, self.format, self.shape = data, fmt, shape
         self._pixels: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return f"EncodedImage({self.format}, {self.shape[0]}x{self.shape[1]}x{self.shape[2]}, {len(self.data)} bytes)"
 
-    def pixels(self) -> np.ndarray:
+    def pixels(self, field: str = "image") -> np.ndarray:
+        """The RGB pixels, decoded on the first call (a failure raises DecodeError naming ``field``)."""
         if self._pixels is None:
-            self._pixels = decode_pixels(self.data, self.field, self.shape)
+            self._pixels = decode_pixels(self.data, field, self.shape)
         return self._pixels
 
 
 class ImageSet(Mapping):
-    """Read-only mapping camera name -> RGB uint8 array (decoded on first access)."""
+    """Read-only mapping camera name -> RGB uint8 array (decoded on first access). ``prefix`` + the camera name is
+    what a decoding error names (``images.top`` in an Observation)."""
 
-    def __init__(self, items: Mapping[str, np.ndarray | EncodedImage] | None = None):
+    def __init__(self, items: Mapping[str, np.ndarray | EncodedImage] | None = None, prefix: str = ""):
         self._items: dict[str, np.ndarray | EncodedImage] = dict(items or {})
+        self._prefix = prefix
 
     @classmethod
-    def adopt(cls, items: dict[str, np.ndarray | EncodedImage]) -> ImageSet:
+    def adopt(cls, items: dict[str, np.ndarray | EncodedImage], prefix: str = "") -> ImageSet:
         """An ImageSet over ``items`` itself, not a copy (for a dict nobody else holds)."""
         out = cls.__new__(cls)
-        out._items = items
+        out._items, out._prefix = items, prefix
         return out
 
     def __getitem__(self, name: str) -> np.ndarray:
         v = self._items[name]
-        return v.pixels() if isinstance(v, EncodedImage) else v
+        if type(v) is EncodedImage:
+            return v._pixels if v._pixels is not None else v.pixels(self._prefix + name)
+        return v
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._items)

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_valid
 
 from shared.action_layout import ACTION_DIM, CONTROL_DT, HORIZON
 from shared.arrays import Image, array_field
-from shared.images import EncodedImage, ImageSet
+from shared.images import ImageSet
 from shared.kit.types import Identifier
 
 MAX_HORIZON = 1024  # hard cap on chunk length accepted by decoders
@@ -106,10 +106,7 @@ class Observation(Message):
     @field_validator("images", mode="after")
     @classmethod
     def _as_image_set(cls, v: dict) -> ImageSet:
-        for name, img in v.items():
-            if type(img) is EncodedImage:
-                img.field = "images." + name  # so a late pixel-decode error names the camera
-        return ImageSet.adopt(v)
+        return ImageSet.adopt(v, "images.")  # a late pixel-decode error names images.<camera>
 
     @field_serializer("images")
     def _dump_images(self, v: ImageSet, info):

@@ -42,11 +42,11 @@ def assert_identical(a: Any, b: Any, path: str = "msg") -> None:
         for k in vars(a):
             assert_identical(vars(a)[k], vars(b)[k], f"{path}.{k}")
     elif isinstance(a, ImageSet):
-        assert list(a._items) == list(b._items), path
+        assert list(a._items) == list(b._items) and a._prefix == b._prefix, path
         for k in a._items:
             assert_identical(a._items[k], b._items[k], f"{path}.{k}")
     elif isinstance(a, EncodedImage):
-        assert (a.data, a.format, a.shape, a.field) == (b.data, b.format, b.shape, b.field), path
+        assert (a.data, a.format, a.shape) == (b.data, b.format, b.shape), path
     elif isinstance(a, np.ndarray):
         assert (a.dtype, a.shape, a.flags.writeable, a.flags.owndata) == (
             b.dtype, b.shape, b.flags.writeable, b.flags.owndata), path
