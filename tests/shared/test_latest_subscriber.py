@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
 from shared.bus import BusSettings, EmbeddedRouter, LatestSubscriber, Publisher, open_session
 from shared.keys import Keys
 from shared.messages import JointCommand, Observation
-from tests.conftest import free_port
+from tests.conftest import eventually, free_port
 
 
 @pytest.fixture
@@ -26,11 +24,9 @@ def _cmd(robot: str, seq: int) -> JointCommand:
     return JointCommand.create(seq=seq, robot_id=robot, q_target=np.full(24, seq * 1e-3))
 
 
-def _wait(pred, timeout=5.0):
-    t0 = time.monotonic()
-    while not pred() and time.monotonic() - t0 < timeout:
-        time.sleep(0.01)
-    assert pred()
+def _until_routed(pub: Publisher, msg: JointCommand, received) -> None:
+    """Publish ``msg`` until the subscriber has it: the route exists from then on."""
+    eventually(lambda: pub.put(msg) and received(), 10.0, f"first message on {pub.key}")
 
 
 def test_slow_consumer_gets_only_the_newest_per_robot(two_sessions):
@@ -38,12 +34,13 @@ def test_slow_consumer_gets_only_the_newest_per_robot(two_sessions):
     keys = Keys()
     latest = LatestSubscriber(b, keys.robot_teleop_cmd("*"), JointCommand)
     pubs = {r: Publisher(a, keys.robot_teleop_cmd(r), JointCommand, drop_when_congested=False) for r in ("r0", "r1")}
-    time.sleep(0.3)
-    # warm-up message so routes exist, then a burst
-    for seq in range(200):
+    for r, p in pubs.items():  # warm-up messages so routes exist, then a burst
+        _until_routed(p, _cmd(r, 0), lambda r=r: latest.peek(keys.robot_teleop_cmd(r)) is not None)
+    start = latest.stats.received
+    for seq in range(1, 200):
         for r, p in pubs.items():
             p.put(_cmd(r, seq))
-    _wait(lambda: latest.stats.received >= 400)
+    eventually(lambda: latest.stats.received >= start + 398, 10.0, "the burst")
     m0, k0 = latest.take(keys.robot_teleop_cmd("r0"))
     m1, k1 = latest.take(keys.robot_teleop_cmd("r1"))
     assert (m0.header.seq, m1.header.seq) == (199, 199) and k0.endswith("r0/cmd/teleop")
@@ -59,12 +56,13 @@ def test_bad_payload_on_a_latest_stream_is_counted_and_the_next_one_delivered(tw
     a, b = two_sessions
     key = Keys().robot_teleop_cmd("r0")
     latest = LatestSubscriber(b, key, JointCommand)
-    time.sleep(0.3)
-    a.put(key, b"\x92\x01\x02")  # a msgpack list, not a message
     pub = Publisher(a, key, JointCommand)
+    _until_routed(pub, _cmd("r0", 0), lambda: latest.stats.received > 0)
+    latest.take()
+    a.put(key, b"\x92\x01\x02")  # a msgpack list, not a message
     pub.put(_cmd("r0", 1))
-    _wait(lambda: latest.stats.received == 1 and latest.stats.rejected == 1)
-    assert latest.take()[0].header.seq == 1
+    eventually(lambda: latest.stats.rejected == 1 and latest.take(timeout=0.05), 10.0, "the rejection, then seq 1")
+    assert latest.peek(key)[0].header.seq == 1
     assert "top level must be a map" in latest.stats.last_error
 
 
