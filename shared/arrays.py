@@ -117,6 +117,8 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
             if finite:
                 z = zeros.get(flat.size)
                 if z is None:
+                    if flat.size > 1 << 16:
+                        return flat.reshape(dims).copy() if _all_finite(flat) else None
                     if len(zeros) >= 16:
                         zeros.clear()
                     z = zeros[flat.size] = np.zeros(flat.size, dtype)
@@ -136,7 +138,7 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
         if len(data) != math.prod(dims) * itemsize or len(data) > max_bytes:
             return None
         flat = frombuffer(data, dtype)
-        if finite and flat.dot(_zeros(dtype, flat.size)) != 0:
+        if finite and not _all_finite(flat):
             return None
         return flat.reshape(dims).copy()
 
@@ -152,6 +154,8 @@ def _ints(dims: list) -> bool:
 def _all_finite(a: np.ndarray) -> bool:
     """Whether a float array holds no NaN/Inf, in one dot product with zeros: x * 0 is 0 for every finite x and NaN
     for NaN and +-Inf (no overflow is possible, unlike a sum or a sum of squares)."""
+    if a.size > 1 << 20:  # not worth a cached zero vector that large
+        return bool(np.isfinite(a).all())
     flat = a if a.ndim == 1 else a.reshape(-1)
     return bool(flat.dot(_zeros(flat.dtype, flat.size)) == 0)
 

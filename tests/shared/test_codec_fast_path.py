@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from shared import codec
 from shared.codec_fast import Bail, compile_model
 from shared.errors import DecodeError
+from shared.arrays import _all_finite
 from shared.images import EncodedImage, ImageSet, _walk_jpeg, encode_pixels, image_header_shape
 from shared.messages import MESSAGE_TYPES, ActionChunk, JointCommand, Message
 from tests.shared.payloads import STRATEGIES, bad_payloads, example_messages, oversize_payload
@@ -246,3 +247,20 @@ def test_jpeg_header_memo_gives_what_the_walk_gives():
     other = encode_pixels(np.zeros((20, 30, 3), np.uint8), "jpeg")
     assert image_header_shape(other, "jpeg") == (20, 30, 3)
     assert image_header_shape(bytearray(other), "jpeg") == (20, 30, 3)
+
+
+@pytest.mark.parametrize("dtype", ["<f2", "<f4", "<f8"])
+def test_finiteness_by_dot_product_matches_isfinite(dtype):
+    rng = np.random.default_rng(0)
+    info = np.finfo(dtype)
+    for n in (0, 1, 24, 1200, 70_000, (1 << 20) + 1):
+        a = rng.uniform(-1, 1, n).astype(dtype)
+        assert _all_finite(a)
+        if n:
+            a[n // 2] = info.max  # huge but finite: a sum of squares would overflow, x * 0 does not
+            assert _all_finite(a) and _all_finite(-a)
+            for bad in (np.nan, np.inf, -np.inf):
+                b = a.copy()
+                b[n - 1] = bad
+                assert not _all_finite(b), (n, bad)
+                assert not _all_finite(b.reshape(1, -1))
