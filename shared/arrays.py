@@ -154,7 +154,7 @@ def _ints(dims: list) -> bool:
 def _all_finite(a: np.ndarray) -> bool:
     """Whether a float array holds no NaN/Inf, in one dot product with zeros: x * 0 is 0 for every finite x and NaN
     for NaN and +-Inf (no overflow is possible, unlike a sum or a sum of squares)."""
-    if a.size > 1 << 20:  # not worth a cached zero vector that large
+    if a.size > 1 << 16:  # not worth a cached zero vector that large
         return bool(np.isfinite(a).all())
     flat = a if a.ndim == 1 else a.reshape(-1)
     return bool(flat.dot(_zeros(flat.dtype, flat.size)) == 0)

@@ -92,7 +92,7 @@ class _Gen:
         befores, afters = _field_validators(cls)
         fields = cls.model_fields
         optional = any(not f.is_required() for f in fields.values())
-        body = ["if type(d) is not dict:", "    raise Bail", *(["unset = ()"] if optional else [])]
+        body = [*(["unset = ()"] if optional else [])]
         for i, (name, f) in enumerate(fields.items()):
             if f.validation_alias is not None and f.validation_alias != f.alias:
                 raise Unsupported(f"{cls.__name__}.{name}: a validation alias other than the alias")
@@ -106,7 +106,7 @@ class _Gen:
                 check += ["try:", f"    f{i} = {self.bind('after', afters[name])}(f{i})",
                           f"except {_CAUGHT}:", "    raise Bail from None"]
             if f.is_required() and not _admits_none(f.annotation):
-                body += [f"v = d.get({key!r})  # absent is None, which the check refuses", *check]
+                body += [f"v = d[{key!r}]", *check]
                 continue
             body += [f"v = d.get({key!r}, MISSING)", "if v is MISSING:"]
             if f.is_required():
@@ -138,6 +138,8 @@ class _Gen:
         if memo:
             body += [f"if len({memo}) >= 256:", f"    {memo}.clear()", f"{memo}[key] = m"]
         body.append("return m")
+        body = ["if type(d) is not dict:", "    raise Bail", "try:", *_indent(body),
+                "except KeyError:  # a required field is missing", "    raise Bail from None"]
         self.defs.append(f"def {fname}(d):\n" + "\n".join(_indent(body)))
         return fname
 

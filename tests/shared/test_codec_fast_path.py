@@ -253,7 +253,7 @@ def test_jpeg_header_memo_gives_what_the_walk_gives():
 def test_finiteness_by_dot_product_matches_isfinite(dtype):
     rng = np.random.default_rng(0)
     info = np.finfo(dtype)
-    for n in (0, 1, 24, 1200, 70_000, (1 << 20) + 1):
+    for n in (0, 1, 24, 1200, (1 << 16) + 1):
         a = rng.uniform(-1, 1, n).astype(dtype)
         assert _all_finite(a)
         if n:
