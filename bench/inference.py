@@ -19,9 +19,9 @@ Websocket overhead (openpi protocol), free of model time: ``bench/openpi_servers
 (``create_app`` + ``serve_http``, as ``python -m services.inference`` serves it) and a bare reference server
 (``websockets`` + openpi_client's ``msgpack_numpy``: unpack -> infer -> pack), each in its own process with a
 zero-model policy (a fixed 50x24 chunk). The unmodified ``openpi_client`` ``WebsocketClientPolicy`` sends the same
-observation (state + three 240x320 cameras, raw arrays or ``shared.codec`` JPEG image maps) to each, interleaved; overhead per call
-= round trip - the model time the server reports (``server_timing.infer_ms``); medians. A second bare server
-gives the noise floor (bare vs bare). Target: ours <= 1.0x bare, raw and JPEG.
+observation (state + three 240x320 cameras, raw arrays or ``shared.codec`` JPEG image maps) to each, interleaved;
+overhead per call = round trip - the model time the server reports (``server_timing.infer_ms``); medians. A second
+bare server gives the noise floor (bare vs bare). Target: ours <= 1.0x bare, raw and JPEG.
 
     .venv/bin/python bench/inference.py [--n 100] [--ws-n 300]
 Last line: one JSON object of the figures.

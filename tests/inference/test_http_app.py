@@ -41,7 +41,8 @@ def test_msgpack_and_json_give_the_same_chunk(client, model_policy):
     assert r.status_code == 200 and r.headers["content-type"] == "application/msgpack"
     chunk = codec.decode(r.content, ActionChunk)
     assert chunk.obs_seq == 11 and chunk.obs_stamp_ns == obs.header.stamp_ns and chunk.actions.shape == (50, 24)
-    r2 = client.post("/v1/act", content=obs.model_dump_json(by_alias=True), headers={"content-type": "application/json"})
+    r2 = client.post("/v1/act", content=obs.model_dump_json(by_alias=True),
+                     headers={"content-type": "application/json"})
     assert r2.status_code == 200, r2.text
     chunk2 = ActionChunk.model_validate_json(r2.content)
     np.testing.assert_array_equal(chunk.actions, chunk2.actions)
