@@ -28,7 +28,6 @@ class Task(ABC):
     def __init__(self):
         if sum(s.points for s in self.subtasks) != 10:
             raise ValueError(f"task {self.name}: subtask points must sum to 10")
-        self._model: mujoco.MjModel | None = None
 
     @abstractmethod
     def add_to_spec(self, spec: mujoco.MjSpec) -> None:
@@ -36,9 +35,7 @@ class Task(ABC):
 
     def bind(self, model: mujoco.MjModel) -> None:
         """Cache ids after compilation."""
-        self._model = model
         robot = [g for g in range(model.ngeom) if model.geom_contype[g] == names.ROBOT_GEOM_GROUP]
-        self._robot_geoms = np.array(robot, int)
         self._robot_geom_set = frozenset(robot)
 
     @abstractmethod

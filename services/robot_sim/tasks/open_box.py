@@ -74,8 +74,6 @@ class OpenBox(Task):
         self._toy_geom = model.geom("toy").id
         self._pad_mocap = model.body("pad").mocapid[0]
         self._lid_qadr = model.jnt_qposadr[model.joint("lid_slide").id]
-        self._box_geoms = [model.geom(n).id for n in ("box_floor", "box_wall_front", "box_wall_back",
-                                                     "box_wall_left", "box_wall_right")]
 
     def randomize(self, model, data, rng):
         u = lambda r: float(rng.uniform(*r))  # noqa: E731

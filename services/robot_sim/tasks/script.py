@@ -71,7 +71,6 @@ class ArmScript:
         self._to_pose, self._to_hand = self.pose.copy(), self.hand.copy()
         self._t0 = 0.0
         self._s = 0.0
-        self._waiting_since: float | None = None
 
     @property
     def done(self) -> bool:
@@ -99,7 +98,6 @@ class ArmScript:
         self._to_pose = self.pose.copy() if pose is None else pose
         self._to_hand = self.hand.copy() if hand is None else np.asarray(hand, float)
         self._t0 = t
-        self._waiting_since = None
 
     def target(self, scene, t: float) -> tuple[pin.SE3, np.ndarray]:
         if self.index < 0:
