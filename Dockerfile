@@ -16,4 +16,5 @@ COPY shared ./shared
 COPY services ./services
 COPY training ./training
 COPY robot_runtime ./robot_runtime
+COPY robot_model ./robot_model
 RUN pip install ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} ".${EXTRAS:+[$EXTRAS]}"
