@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from robot_model.kinematics import ArmKinematics
 from shared import action_layout as al
 from services.robot_sim.config import SimConfig
-from services.robot_sim.kinematics import ArmKinematics
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.tasks import plans
 from services.robot_sim.tasks.script import ArmScript

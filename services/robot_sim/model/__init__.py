@@ -1,5 +1,5 @@
 """The project's own MJCF (built with ``mujoco.MjSpec``) of two Piper arms with Revo2 hands, from the figures.
 
-``figures`` holds the kinematic tables, ``names`` the naming scheme; ``scene.build_model(config, task)`` builds
-the MuJoCo model (imports mujoco lazily so that ``figures``/``names`` stay cheap).
+The kinematic tables live in ``robot_model.figures`` (shared with the Pinocchio model and teleop); ``names`` holds
+the naming scheme; ``scene.build_model(config, task)`` builds the MuJoCo model.
 """

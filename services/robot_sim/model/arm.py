@@ -5,8 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from robot_model.figures import PIPER, PIPER_COM, PIPER_INERTIA
 from services.robot_sim.model import names
-from services.robot_sim.model.figures import PIPER, PIPER_COM, PIPER_INERTIA
 from services.robot_sim.model.frames import rpy_to_quat
 
 ARM_RGBA = (0.22, 0.23, 0.25, 1.0)

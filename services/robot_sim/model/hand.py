@@ -9,18 +9,14 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from robot_model.figures import HAND_BASE_MASS, MOUNT_POS, MOUNT_RPY, PALM_SITE_POS, REVO2, TIP
 from services.robot_sim.model import names
 from services.robot_sim.model.arm import robot_geom
-from services.robot_sim.model.figures import HAND_BASE_MASS, REVO2, TIP
 from services.robot_sim.model.frames import rpy_to_quat
 
 HAND_RGBA = (0.86, 0.86, 0.84, 1.0)
 PAD_RGBA = (0.30, 0.30, 0.32, 1.0)
 FINGER_FRICTION = (1.6, 0.02, 0.002)
-# Where the hand base sits on the flange (link6) and how it is turned about the flange axis.
-MOUNT_POS = (0.0, 0.0, 0.015)
-MOUNT_RPY = (0.0, 0.0, -np.pi / 2)
-PALM_SITE_POS = (0.035, 0.0, 0.065)  # the grasp point in front of the palm, hand frame [m]
 HAND_ARMATURE = 0.002
 _RADIUS = {"thumb_metacarpal": 0.009, "thumb_proximal": 0.0095, "thumb_distal": 0.0085}
 

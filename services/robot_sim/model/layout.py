@@ -1,8 +1,10 @@
-"""Where things are in the world frame (x forward, y left, z up; the table top is z = 0). No mujoco import."""
+"""Where things are in the world frame (x forward, y left, z up; the table top is z = 0). No mujoco import.
+
+The arm bases (``ARM_BASES``) are part of the robot description: ``robot_model.figures``.
+"""
 
 from __future__ import annotations
 
-ARM_BASES = {"left": (0.0, 0.27, 0.0), "right": (0.0, -0.27, 0.0)}  # Piper bases on the table, facing +x
 TABLE_TOP_Z = 0.0
 TABLE_CENTER_XY = (0.30, 0.0)
 TABLE_HALF = (0.42, 0.6, 0.02)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from robot_model.figures import HAND_CHANNEL_JOINTS, PIPER, REVO2
 from shared import action_layout as al
-from services.robot_sim.model.figures import HAND_CHANNEL_JOINTS, PIPER, REVO2
 
 CAMERAS = ("top", "wrist_left", "wrist_right")
 EGO_CAMERA = "ego"

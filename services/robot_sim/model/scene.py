@@ -7,14 +7,14 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from robot_model.figures import ARM_BASES, HAND_CHANNEL_JOINTS, PIPER, REVO2
 from shared import action_layout as al
 from services.robot_sim.model import names
 from services.robot_sim.model.arm import add_arm
-from services.robot_sim.model.figures import HAND_CHANNEL_JOINTS, PIPER, REVO2
 from services.robot_sim.model.frames import look_at_matrix, matrix_to_quat
 from services.robot_sim.model.hand import add_hand
 from services.robot_sim.model.layout import (
-    ARM_BASES, EGO_FOVY_DEG, HEAD_HOME, TABLE_CENTER_XY, TABLE_HALF, TABLE_TOP_Z, TOP_CAMERA, WRIST_CAMERA,
+    EGO_FOVY_DEG, HEAD_HOME, TABLE_CENTER_XY, TABLE_HALF, TABLE_TOP_Z, TOP_CAMERA, WRIST_CAMERA,
 )
 
 if TYPE_CHECKING:

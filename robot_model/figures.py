@@ -1,12 +1,15 @@
-"""Kinematic figures of the Piper arm and the Revo2 hand (joint origins, axes, limits, masses, mimic ratios).
+"""Kinematic figures of the Piper arm and the Revo2 hand (joint origins, axes, limits, masses, mimic ratios), and
+how the project assembles them (hand on the flange, palm point, where the two arms stand).
 
-These are facts taken from the manufacturers' public descriptions (AgileX Piper, BrainCo Revo2); the project
-authors its own model from them with primitive geometry. Both the MuJoCo builder (``model/``) and the Pinocchio
-model (``kinematics.py``) are built from these tables, and a test checks that their forward kinematics agree.
+The part figures are facts taken from the manufacturers' public descriptions (AgileX Piper, BrainCo Revo2); the
+project authors its own model from them with primitive geometry. Both the MuJoCo builder
+(``services/robot_sim/model/``) and the Pinocchio model (``robot_model/kinematics.py``) are built from these tables,
+and a test checks that their forward kinematics agree.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -106,4 +109,10 @@ TIP = {
               "middle": (0.012558, 0, 0.040442), "ring": (0.012266, 0, 0.039501), "pinky": (0.010221, 0, 0.032918)},
 }
 
-
+# ---- Assembly (the project's choices, shared by the MuJoCo scene, the Pinocchio model and teleop).
+# Where the hand base sits on the flange (link6) and how it is turned about the flange axis.
+MOUNT_POS = (0.0, 0.0, 0.015)
+MOUNT_RPY = (0.0, 0.0, -math.pi / 2)
+PALM_SITE_POS = (0.035, 0.0, 0.065)  # the grasp point in front of the palm, hand frame [m]
+# Piper bases on the table in the world frame (x forward, y left, z up; table top z = 0), facing +x.
+ARM_BASES = {"left": (0.0, 0.27, 0.0), "right": (0.0, -0.27, 0.0)}

@@ -3,6 +3,10 @@
 Frames: ``flange`` (link6), ``hand_base``, ``palm`` (the grasp point, oriented like the hand base) and
 ``<finger>_tip``. The configuration is 6 arm joints followed by the 11 hand joints in figure order; use
 ``hand_q(channels_rad)`` to fill the hand part with the mimic followers set.
+
+IK is damped least squares on the 6 arm joints inside a box (the joint limits, optionally narrowed by the caller,
+e.g. to a joint-rate limit around the previous command): ``ArmKinematics.solve`` returns an ``IKSolution``;
+``ik`` / ``ik_near`` are the tuple forms the scripted expert uses.
 """
 
 from __future__ import annotations
@@ -12,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from services.robot_sim.model.figures import FINGERS, HAND_BASE_MASS, HAND_CHANNEL_JOINTS, PIPER, REVO2, TIP
-from services.robot_sim.model.hand import MOUNT_POS, MOUNT_RPY, PALM_SITE_POS
-from services.robot_sim.model.layout import ARM_BASES
+from robot_model.figures import (
+    ARM_BASES, FINGERS, HAND_BASE_MASS, HAND_CHANNEL_JOINTS, MOUNT_POS, MOUNT_RPY, PALM_SITE_POS, PIPER, REVO2, TIP,
+)
 
 N_ARM = 6
 
@@ -78,6 +82,17 @@ class IKParams:
     max_dq: float = 0.3  # rad per iteration
 
 
+@dataclass(frozen=True)
+class IKSolution:
+    """Where the solver ended: ``q`` (6 arm joints, inside the box it was given) and its residual to the target."""
+
+    q: np.ndarray
+    converged: bool
+    pos_err: float  # m
+    rot_err: float  # rad (angle of the remaining rotation); 0-weighted but still reported when position-only
+    iterations: int
+
+
 class ArmKinematics:
     """FK and IK of one arm for one frame (default ``palm``)."""
 
@@ -89,6 +104,8 @@ class ArmKinematics:
         self.lower = self.model.lowerPositionLimit[:N_ARM].copy()
         self.upper = self.model.upperPositionLimit[:N_ARM].copy()
         self._q = pin.neutral(self.model)
+        w = np.array([1, 1, 1, params.rot_weight, params.rot_weight, params.rot_weight], float)
+        self._weights = {False: w, True: np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])}
 
     def full_q(self, q_arm, hand_rad=None) -> np.ndarray:
         q = self._q.copy()
@@ -103,29 +120,41 @@ class ArmKinematics:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[fid].copy()
 
-    def ik(self, target: pin.SE3, q_init, position_only: bool = False) -> tuple[np.ndarray, bool, float]:
-        """Solve for the arm joints; returns (q_arm, converged, position error [m])."""
-        p = self.params
-        q = self.full_q(np.clip(np.asarray(q_init, float), self.lower, self.upper))
-        w = np.array([1, 1, 1, p.rot_weight, p.rot_weight, p.rot_weight])
-        if position_only:
-            w[3:] = 0.0
-        pos_err = np.inf
-        for _ in range(p.max_iters):
-            pin.framesForwardKinematics(self.model, self.data, q)
-            cur = self.data.oMf[self.frame_id]
+    def solve(self, target: pin.SE3, q_init, lower=None, upper=None, position_only: bool = False) -> IKSolution:
+        """Damped least squares from ``q_init`` (clipped into the box), each iterate projected into the box
+        [``lower``, ``upper``] (default: the joint limits; a narrower box is intersected with them).
+
+        Returns at the first iterate within tolerance: a target already reached returns ``q_init`` unchanged.
+        """
+        p, model, data, fid = self.params, self.model, self.data, self.frame_id
+        lo = self.lower if lower is None else np.maximum(self.lower, lower)
+        hi = self.upper if upper is None else np.minimum(self.upper, upper)
+        if np.any(lo > hi):
+            raise ValueError(f"IK box is empty: lower {np.round(lo, 4)} > upper {np.round(hi, 4)} somewhere")
+        q = self.full_q(np.clip(np.asarray(q_init, float), lo, hi))
+        w = self._weights[position_only]
+        pos_err = rot_err = np.inf
+        for it in range(p.max_iters + 1):
+            pin.computeJointJacobians(model, data, q)  # forward kinematics + joint Jacobians in one pass
+            cur = pin.updateFramePlacement(model, data, fid)
             err_local = pin.log6(cur.actInv(target)).vector  # twist in the frame, to reach the target
             pos_err = float(np.linalg.norm(target.translation - cur.translation))
             rot_err = float(np.linalg.norm(err_local[3:]))
             if pos_err < p.pos_tol and (position_only or rot_err < p.rot_tol):
-                return q[:N_ARM].copy(), True, pos_err
-            jac = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL)
-            j = jac[:, :N_ARM] * w[:, None]
+                return IKSolution(q[:N_ARM].copy(), True, pos_err, rot_err, it)
+            if it == p.max_iters:
+                break
+            j = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)[:, :N_ARM] * w[:, None]
             e = err_local * w
             dq = j.T @ np.linalg.solve(j @ j.T + p.damping * np.eye(6), e)
             dq = np.clip(p.step * dq, -p.max_dq, p.max_dq)
-            q[:N_ARM] = np.clip(q[:N_ARM] + dq, self.lower, self.upper)
-        return q[:N_ARM].copy(), False, pos_err
+            q[:N_ARM] = np.clip(q[:N_ARM] + dq, lo, hi)
+        return IKSolution(q[:N_ARM].copy(), False, pos_err, rot_err, p.max_iters)
+
+    def ik(self, target: pin.SE3, q_init, position_only: bool = False) -> tuple[np.ndarray, bool, float]:
+        """Solve for the arm joints within the joint limits; returns (q_arm, converged, position error [m])."""
+        sol = self.solve(target, q_init, position_only=position_only)
+        return sol.q, sol.converged, sol.pos_err
 
     def ik_near(self, target: pin.SE3, q_near, n_restarts: int = 24, seed: int = 0
                 ) -> tuple[np.ndarray, bool, float]:
@@ -148,4 +177,3 @@ class ArmKinematics:
             if key < best_key:
                 best, best_key = (qi, oki, erri), key
         return best
-
