@@ -80,6 +80,7 @@ class IKParams:
     rot_tol: float = 5e-3  # rad
     rot_weight: float = 0.3  # relative weight of orientation error (m per rad)
     max_dq: float = 0.3  # rad per iteration
+    stall_dq: float = 1e-9  # rad: an iteration that moves no joint more than this ends the solve (not converged)
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,10 @@ class ArmKinematics:
             e = err_local * w
             dq = j.T @ np.linalg.solve(j @ j.T + p.damping * np.eye(6), e)
             dq = np.clip(p.step * dq, -p.max_dq, p.max_dq)
-            q[:N_ARM] = np.clip(q[:N_ARM] + dq, lo, hi)
+            q_new = np.clip(q[:N_ARM] + dq, lo, hi)
+            if np.max(np.abs(q_new - q[:N_ARM])) < p.stall_dq:  # pinned by the box: more iterations change nothing
+                return IKSolution(q[:N_ARM].copy(), False, pos_err, rot_err, it)
+            q[:N_ARM] = q_new
         return IKSolution(q[:N_ARM].copy(), False, pos_err, rot_err, p.max_iters)
 
     def ik(self, target: pin.SE3, q_init, position_only: bool = False) -> tuple[np.ndarray, bool, float]:
