@@ -57,29 +57,36 @@ from shared.messages import ActionChunk, Observation  # noqa: E402
 
 
 def start(args: list[str], env: dict | None = None) -> subprocess.Popen:
-    """``python ARGS`` from the repo root, returned once it printed its READY line."""
-    proc = subprocess.Popen([sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+    """``python ARGS`` from the repo root (stdout read by ``ready``)."""
+    return subprocess.Popen([sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+
+
+def ready(proc: subprocess.Popen) -> list[str]:
+    """The URLs of ``proc``'s READY line, once it printed it."""
     for _ in range(50):
         line = proc.stdout.readline()
         if "READY" in line:
-            proc.ready = line.split()[-1]
-            return proc
+            return line.split()[1:]
         if not line:
             break
     proc.kill()
-    raise RuntimeError(f"{' '.join(args)} did not start")
+    raise RuntimeError(f"{' '.join(proc.args)} did not start")
 
 
-def ws_overhead(frames: dict, q: np.ndarray, n: int, warmup: int = 20) -> dict:
-    """Per-call websocket overhead (round trip - server-reported model time) of our server vs the bare one."""
-    jpeg = {c: codec.encode_image(f, "jpeg") for c, f in frames.items()}  # shared.codec's image map
-    servers = {"ours": "ours", "bare": "bare", "bare2": "bare"}
-    procs: dict[str, subprocess.Popen] = {}
+WS_CLIENTS = ("ours", "ours_http_route", "bare", "bare2")
+
+
+def ws_run(frames: dict, jpeg: dict, q: np.ndarray, n: int, warmup: int) -> dict[tuple[str, str], float]:
+    """One run on fresh server processes: p50 websocket overhead (ms) per (client, format), calls interleaved."""
+    script = str(REPO / "bench" / "openpi_servers.py")
+    procs = {k: start([script, k.rstrip("2")]) for k in ("ours", "bare", "bare2")}  # together: imports overlap
     try:
-        for name, kind in servers.items():
-            procs[name] = start([str(REPO / "bench" / "openpi_servers.py"), kind])
-        clients = {k: WebsocketClientPolicy(p.ready) for k, p in procs.items()}
-        calls = [(k, fmt) for k in clients for fmt in ("raw", "jpeg")]
+        urls = {k: ready(p) for k, p in procs.items()}
+        http_url, ws_url = urls["ours"]
+        clients = {"ours": WebsocketClientPolicy(ws_url),  # the dedicated port (services.inference.ws_server)
+                   "ours_http_route": WebsocketClientPolicy(http_url.replace("http", "ws", 1) + "/ws"),  # uvicorn
+                   "bare": WebsocketClientPolicy(urls["bare"][0]), "bare2": WebsocketClientPolicy(urls["bare2"][0])}
+        calls = [(k, fmt) for k in WS_CLIENTS for fmt in ("raw", "jpeg")]
         over: dict[tuple[str, str], list[float]] = {c: [] for c in calls}
         for i in range(warmup + n):
             for k, fmt in calls if i % 2 == 0 else reversed(calls):
@@ -94,14 +101,35 @@ def ws_overhead(frames: dict, q: np.ndarray, n: int, warmup: int = 20) -> dict:
         for p in procs.values():
             p.terminate()
             p.wait(10)
-    out: dict = {"ws_n": n}
+    return {c: pct(xs, 50) for c, xs in over.items()}
+
+
+def ws_overhead(frames: dict, q: np.ndarray, n: int, runs: int, warmup: int = 30) -> dict:
+    """Per-call websocket overhead (round trip - server-reported model time) of our server vs the bare one: p50 of
+    each run, then the median and range over ``runs`` runs (fresh processes each)."""
+    jpeg = {c: codec.encode_image(f, "jpeg") for c, f in frames.items()}  # shared.codec's image map
+    per_run = [ws_run(frames, jpeg, q, n, warmup) for _ in range(runs)]
+    out: dict = {"ws_runs": runs, "ws_calls_per_run": n}
+
+    def put(key: str, xs: list[float]) -> tuple[float, float, float]:
+        med, lo, hi = float(np.median(xs)), min(xs), max(xs)
+        out[key], out[key + "_range"] = round(med, 3), [round(lo, 3), round(hi, 3)]
+        return med, lo, hi
+
     for fmt in ("raw", "jpeg"):
-        ours, bare, bare2 = (pct(over[(k, fmt)], 50) for k in servers)
-        out.update({f"ws_overhead_ms_{fmt}": round(ours, 3), f"bare_overhead_ms_{fmt}": round(bare, 3),
-                    f"ratio_{fmt}": round(ours / bare, 3), f"noise_ratio_bare2_{fmt}": round(bare2 / bare, 3)})
-        print(f"websocket {fmt:<4} overhead p50: ours {ours:.3f} ms, bare {bare:.3f} ms -> {ours / bare:.2f}x "
-              f"(bare vs bare {bare2 / bare:.2f}x){'' if ours <= bare else '  [misses <= 1.0x]'}")
+        for k in WS_CLIENTS:
+            put(f"{k}_overhead_ms_{fmt}", [r[(k, fmt)] for r in per_run])
+        ratio = put(f"ratio_{fmt}", [r[("ours", fmt)] / r[("bare", fmt)] for r in per_run])
+        route = put(f"ratio_http_route_{fmt}", [r[("ours_http_route", fmt)] / r[("bare", fmt)] for r in per_run])
+        noise = put(f"noise_ratio_bare2_{fmt}", [r[("bare2", fmt)] / r[("bare", fmt)] for r in per_run])
+        ms = {k: out[f"{k}_overhead_ms_{fmt}"] for k in WS_CLIENTS}
+        print(f"websocket {fmt:<4} overhead p50 (median of {runs} runs): ours {ms['ours']:.3f} ms, bare "
+              f"{ms['bare']:.3f} ms -> {ratio[0]:.2f}x ({ratio[1]:.2f}-{ratio[2]:.2f})"
+              f"{'' if ratio[0] <= 1.0 else '  [misses <= 1.0x]'}; uvicorn route {ms['ours_http_route']:.3f} ms "
+              f"{route[0]:.2f}x ({route[1]:.2f}-{route[2]:.2f}); bare vs bare {noise[0]:.2f}x "
+              f"({noise[1]:.2f}-{noise[2]:.2f})")
     out["ws_overhead_ok"] = out["ratio_raw"] <= 1.0 and out["ratio_jpeg"] <= 1.0
+    out["ws_overhead_ok_every_run"] = out["ratio_raw_range"][1] <= 1.0 and out["ratio_jpeg_range"][1] <= 1.0
     return out
 
 
@@ -139,14 +167,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=100, help="measured rounds (one call of each kind per round)")
     ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--ws-n", type=int, default=300, help="websocket rounds (one call per server and format)")
+    ap.add_argument("--ws-n", type=int, default=150, help="websocket rounds per run (one call per client and format)")
+    ap.add_argument("--ws-runs", type=int, default=3, help="websocket runs, each on fresh server processes")
     ap.add_argument("--ws-only", action="store_true", help="only the websocket comparison")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     frames = {c: scene(rng) for c in ("top", "wrist_left", "wrist_right")}
     q = (REST + rng.normal(0, 0.05, 24)).astype(np.float32)
-    ws = ws_overhead(frames, q, args.ws_n)
+    ws = ws_overhead(frames, q, args.ws_n, args.ws_runs)
     if args.ws_only:
         print(json.dumps(ws))
         return
@@ -155,9 +184,12 @@ def main() -> None:
                EW2D_ZENOH_MULTICAST="false", EW2D_KEY_PREFIX="ew2d", EW2D_INFER_TORCH_THREADS="1")
     os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
     router = start(["-m", "shared.bus", "--listen", f"tcp/127.0.0.1:{zport}"], env)
+    ready(router)
     server = None
     try:
-        server = start(["-m", "services.inference", "--port", str(hport), "--seed", "0", "--instance", "bench"], env)
+        server = start(["-m", "services.inference", "--port", str(hport), "--ws-port", "0", "--seed", "0",
+                        "--instance", "bench"], env)
+        ready(server)
         policy = LocalModelPolicy.fresh("cpu-small", seed=0, device="cpu")
         seq = [0]
 

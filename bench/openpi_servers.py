@@ -1,14 +1,16 @@
 """The two websocket servers ``bench/inference.py`` compares, each run as its own process with a zero-model policy
 (a fixed 50x24 chunk, no torch work), so the difference between them is pure server overhead:
 
-    ours   ``services.inference.app.create_app`` over a ``PolicyHost(ZeroPolicy())``, served by
-           ``services.kit.serve_http`` (uvicorn) -- exactly the stack ``python -m services.inference`` runs
+    ours   ``services.inference.__main__.serve`` over a ``PolicyHost(ZeroPolicy())`` -- exactly what
+           ``python -m services.inference`` runs: the openpi websocket server on its own port
+           (``services.inference.ws_server``) and uvicorn with the app's ``/`` and ``/ws`` routes on the HTTP port
     bare   a reference written for the bench in the shape of openpi's ``WebsocketPolicyServer``: the
            ``websockets`` library, openpi_client's ``msgpack_numpy``; per frame only unpack -> infer -> pack
            (no validation, no metrics, infer on the event loop)
 
     .venv/bin/python bench/openpi_servers.py ours|bare [--port 0]
-prints ``READY ws://127.0.0.1:PORT`` once it accepts connections; SIGTERM stops it.
+prints ``READY ws://127.0.0.1:PORT`` once it accepts connections (ours: ``READY http://127.0.0.1:PORT
+ws://127.0.0.1:WS_PORT``, the service's own line); SIGTERM stops it.
 """
 
 from __future__ import annotations
@@ -29,9 +31,9 @@ import websockets  # noqa: E402
 from openpi_client import msgpack_numpy  # noqa: E402
 from websockets.asyncio.server import serve  # noqa: E402
 
-from services.inference.app import create_app  # noqa: E402
+from services.inference.__main__ import serve as serve_inference  # noqa: E402
 from services.inference.host import PolicyHost  # noqa: E402
-from services.kit import serve_http  # noqa: E402
+from services.inference.settings import InferenceSettings  # noqa: E402
 from shared.action_layout import CONTROL_DT, HORIZON, REST  # noqa: E402
 from shared.messages import ActionChunk, Observation  # noqa: E402
 
@@ -92,9 +94,8 @@ async def serve_bare(port: int) -> None:
 
 
 def serve_ours(port: int) -> int:
-    app = create_app(PolicyHost(ZeroPolicy(), instance="bench-zero"))
-    return serve_http(app, "127.0.0.1", port, on_ready=lambda url: print(f"READY {url.replace('http', 'ws')}",
-                                                                             flush=True))
+    settings = InferenceSettings(host="127.0.0.1", port=port, ws_port=0, zenoh=False, instance="bench-zero")
+    return serve_inference(PolicyHost(ZeroPolicy(), instance="bench-zero"), settings)
 
 
 def main() -> int:

@@ -1,10 +1,11 @@
 """``python -m services.inference [--host H] [--port P] [--checkpoint PATH] ...``: the policy server.
 
-Serves one policy over HTTP (/v1/act, /v1/metadata, /healthz, /metrics), the openpi-client websocket protocol and
-Zenoh (obs -> chunk), from one process. Flags override ``EW2D_INFER_*`` env vars (``--help`` lists them); bus
-settings come from ``EW2D_ZENOH_*``. HTTP serves at once; the bus connects in the background (``/healthz`` says
-``"bus": "connecting"`` until a router answers) and reconnects after a router restart. Prints
-``READY http://HOST:PORT`` once the HTTP socket listens; SIGTERM / Ctrl-C stop it cleanly (exit 0).
+Serves one policy over HTTP (/v1/act, /v1/metadata, /healthz, /metrics), the openpi-client websocket protocol (on
+its own port, ``--ws-port``, and on the HTTP port's ``/`` and ``/ws``) and Zenoh (obs -> chunk), from one process.
+Flags override ``EW2D_INFER_*`` env vars (``--help`` lists them); bus settings come from ``EW2D_ZENOH_*``. HTTP and
+the websocket serve at once; the bus connects in the background (``/healthz`` says ``"bus": "connecting"`` until a
+router answers) and reconnects after a router restart. Prints ``READY http://HOST:PORT ws://HOST:WS_PORT`` once both
+sockets listen; SIGTERM / Ctrl-C stop it cleanly (exit 0).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import logging
 import signal
 import sys
 import threading
+from typing import Callable
 
 import torch
 import zenoh
@@ -22,6 +24,7 @@ from services.inference.app import create_app
 from services.inference.host import PolicyHost
 from services.inference.policy import LocalModelPolicy
 from services.inference.settings import InferenceSettings
+from services.inference.ws_server import OpenpiServer
 from services.inference.zenoh_node import ZenohNode
 from services.kit import serve_http
 from shared.bus import BusConnection
@@ -47,6 +50,19 @@ def make_host(s: InferenceSettings) -> PolicyHost:
     return PolicyHost(policy, loader=lambda p: LocalModelPolicy.from_checkpoint(p, **kw), instance=s.instance)
 
 
+def serve(host: PolicyHost, s: InferenceSettings, *, bus_state: Callable[[], str] | None = None,
+          stop: threading.Event | None = None) -> int:
+    """HTTP (uvicorn, with the websocket routes) on ``s.port`` and the openpi websocket server on ``s.ws_port`` until
+    SIGTERM / SIGINT or ``stop``; prints ``READY http://HOST:PORT ws://HOST:WS_PORT`` once both listen."""
+    app = create_app(host, api_key=s.api_key, checkpoint_root=s.checkpoint_root, bus_state=bus_state)
+    with OpenpiServer(host, s.host, s.ws_port, api_key=s.api_key) as ws:
+        def ready(url: str) -> None:
+            log.info("HTTP on %s; openpi websocket on %s (and on %s/ws)", url, ws.url, url.replace("http", "ws", 1))
+            print(f"READY {url} {ws.url}", flush=True)
+
+        return serve_http(app, s.host, s.port, stop=stop, on_ready=ready)
+
+
 def run(s: InferenceSettings) -> int:
     torch.set_num_threads(s.torch_threads)
     host = make_host(s)
@@ -64,9 +80,7 @@ def run(s: InferenceSettings) -> int:
             bus = stack.enter_context(BusConnection(keys=keys, service="inference", instance=s.instance,
                                                     on_connect=on_connect))
         if s.http:
-            app = create_app(host, api_key=s.api_key, checkpoint_root=s.checkpoint_root,
-                             bus_state=(lambda: bus.state) if bus is not None else None)
-            return serve_http(app, s.host, s.port, stop=stop)
+            return serve(host, s, bus_state=(lambda: bus.state) if bus is not None else None, stop=stop)
         signal.signal(signal.SIGTERM, lambda *a: stop.set())
         signal.signal(signal.SIGINT, lambda *a: stop.set())
         print("READY zenoh", flush=True)

@@ -9,7 +9,8 @@
                              when the request was msgpack or Accept asks for it, JSON otherwise; 422 naming the field
     POST /v1/checkpoint      {"path": "..."}: load a checkpoint and swap it in without a restart
     POST /v1/reset           policy.reset()
-    WS   /  and  /ws         the openpi-client websocket protocol (see ``openpi_wire``)
+    WS   /  and  /ws         the openpi-client websocket protocol (``openpi_wire.OpenpiSession``; ``ws_server``
+                             serves the same on its own port, with less overhead per frame)
 
 With ``api_key`` set, every route but /healthz and /metrics needs ``Authorization: Api-Key <key>`` (or
 ``Bearer <key>``); a websocket without it is refused at the handshake (HTTP 403).
@@ -31,14 +32,13 @@ from pydantic import BaseModel
 
 from shared import codec
 from shared.errors import DecodeError
-from shared.messages import ActionChunk, Observation
-from services.inference.host import PolicyHost
-from services.inference.openpi_wire import decode_body, decode_msgpack, response_dict
+from shared.messages import ActionChunk
+from services.inference.host import INLINE_MAX_BYTES, PolicyHost
+from services.inference.openpi_wire import OpenpiSession, decode_body
 from services.kit import api_key_dependency, websocket_authorized
 
 log = logging.getLogger("ew2d.inference.http")
 MSGPACK_TYPES = ("application/msgpack", "application/x-msgpack", "application/vnd.msgpack")
-INLINE_MAX_BYTES = 2 << 20  # larger msgpack payloads are decoded on a worker thread whatever the policy
 INLINE_MAX_JSON_BYTES = 64 << 10  # JSON parses ~100x slower than msgpack
 
 
@@ -145,54 +145,31 @@ def reset(host: Host) -> dict:
 openpi = APIRouter()
 
 
-Answer = tuple[bytes | str, ActionChunk | None, Observation | None]
-
-
-def answer_frame(host: PolicyHost, data: bytes, prev_total_s: float | None) -> Answer:
-    """One openpi frame -> (reply, chunk, observation): the msgpack reply, or the error text the client raises
-    (chunk None). The observation comes back so the caller releases its buffers after sending the reply."""
-    try:
-        obs = decode_msgpack(data)
-    except DecodeError as e:
-        host.bad_input("websocket")
-        return f"bad observation: {e}", None, None
-    try:
-        chunk, infer_s = host.act(obs, "websocket")
-    except DecodeError as e:  # the policy's own check (missing camera, wrong size): counted by host.act
-        return f"bad observation: {e}", None, obs
-    except Exception as e:
-        log.exception("websocket inference failed")
-        return f"inference failed: {type(e).__name__}: {e}", None, obs
-    return codec.packb(response_dict(chunk, infer_s, prev_total_s)), chunk, obs
-
-
 @openpi.websocket("/")
 @openpi.websocket("/ws")
 async def openpi_ws(ws: WebSocket, host: Annotated[PolicyHost, Depends(_ws_host)]) -> None:
+    """The openpi protocol on the HTTP port (``ws_server`` serves it faster on its own port): the same session."""
     if not websocket_authorized(ws, ws.app.state.api_key):
         await ws.close(code=1008, reason="missing or wrong API key")
         return
     await ws.accept()
-    await ws.send_bytes(codec.packb(host.metadata))
-    prev_total: float | None = None
+    session = OpenpiSession(host)
+    await ws.send_bytes(session.hello())
     while True:
         msg = await ws.receive()
         if msg["type"] == "websocket.disconnect":
             return
         t0 = time.perf_counter()
-        data = msg.get("bytes")
-        if data is None:
-            await ws.send_text("bad observation: frames must be binary msgpack maps")
-            continue
-        reply, chunk, obs = await run_work(host, lambda: answer_frame(host, data, prev_total),
-                                             len(data) <= INLINE_MAX_BYTES)
-        if chunk is None:
-            await ws.send_text(reply)
-            continue
-        await ws.send_bytes(reply)
-        prev_total = time.perf_counter() - t0
-        del msg, data, obs  # free the frame's buffers while the client reads the reply, not after its next frame
-        host.finished("websocket", prev_total, chunk.obs_stamp_ns)
+        frame = msg.get("bytes")
+        if frame is None:
+            frame = msg.get("text") or ""
+        if session.inline(len(frame)):
+            reply, chunk, obs = session.answer(frame)
+        else:
+            reply, chunk, obs = await to_thread.run_sync(session.answer, frame)
+        await (ws.send_bytes(reply) if chunk is not None else ws.send_text(reply))
+        session.sent(chunk, t0)
+        del msg, frame, obs  # free the frame's buffers while the client reads the reply, not after its next frame
 
 
 def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root: Path | None = None,

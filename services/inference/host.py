@@ -1,7 +1,7 @@
 """PolicyHost: the one object every transport calls. It holds the current Policy (swappable at run time without
 a restart), times each inference and records the Prometheus metrics. It imports no transport.
 
-It also says whether the current policy is *quick* (its recent calls all took under ``QUICK_S``): an async
+It also says whether the current policy is *quick* (its latest calls all took under ``QUICK_S``): an async
 transport calls a quick policy on its event loop, since a hop to a worker thread and back (0.1-0.3 ms, more on a
 busy machine) would cost more than the call; a model (milliseconds) runs on a worker thread so the loop stays free.
 """
@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
 from typing import Any, Callable
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
@@ -22,6 +21,7 @@ from services.inference.policy import ObservationError, Policy
 log = logging.getLogger("ew2d.inference")
 QUICK_S = 0.5e-3  # a policy whose last QUICK_CALLS calls each took less is called on the caller's event loop
 QUICK_CALLS = 16
+INLINE_MAX_BYTES = 2 << 20  # larger payloads are decoded on a worker thread whatever the policy
 BUCKETS = (0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1.0, 2.5)
 
 
@@ -71,7 +71,7 @@ class PolicyHost:
         self.metrics = metrics or Metrics()
         self.instance = instance
         self.swaps = 0
-        self._recent: deque[float] = deque(maxlen=QUICK_CALLS)  # model seconds of the current policy's last calls
+        self._streak = 0  # the current policy's latest consecutive calls under QUICK_S
 
     @property
     def policy(self) -> Policy:
@@ -81,15 +81,15 @@ class PolicyHost:
     def quick(self) -> bool:
         """True once the current policy's last QUICK_CALLS calls each took under QUICK_S (a slow call, or a swap,
         makes it False again until QUICK_CALLS quick calls have been seen)."""
-        recent = self._recent
-        return len(recent) == QUICK_CALLS and max(recent) < QUICK_S
+        return self._streak >= QUICK_CALLS
 
     @property
     def metadata(self) -> dict[str, Any]:
         return {**self._policy.metadata, "server": {"instance": self.instance, "swaps": self.swaps}}
 
-    def act(self, obs: Observation, transport: str) -> tuple[ActionChunk, float]:
-        """Run the current policy on one observation; returns (chunk, model seconds). Records outcome metrics."""
+    def act(self, obs: Observation, transport: str, *, record: bool = True) -> tuple[ActionChunk, float]:
+        """Run the current policy on one observation; returns (chunk, model seconds). Records the outcome, or with
+        ``record=False`` only a failure: a transport that answers first passes the model seconds to ``finished``."""
         policy = self._policy  # one reference: a concurrent swap does not change the policy mid-call
         t0 = self._clock()
         try:
@@ -102,18 +102,26 @@ class PolicyHost:
             raise
         dt = self._clock() - t0
         if policy is self._policy:
-            self._recent.append(dt)
-        m = self.metrics
-        m.child(m.infer, transport).observe(dt)
-        m.child(m.requests, transport, "ok").inc()
+            self._streak = self._streak + 1 if dt < QUICK_S else 0
+        if record:
+            self._ok(transport, dt)
         return chunk, dt
+
+    def _ok(self, transport: str, infer_s: float) -> None:
+        m = self.metrics
+        m.child(m.infer, transport).observe(infer_s)
+        m.child(m.requests, transport, "ok").inc()
 
     def bad_input(self, transport: str) -> None:
         """Count a payload rejected before it reached the policy (decode / schema errors)."""
         self.metrics.child(self.metrics.requests, transport, "bad_input").inc()
 
-    def finished(self, transport: str, elapsed_s: float, obs_stamp_ns: int | None) -> None:
-        """Record end-to-end times once the chunk has been sent (``elapsed_s``: since the payload arrived)."""
+    def finished(self, transport: str, elapsed_s: float, obs_stamp_ns: int | None,
+                 infer_s: float | None = None) -> None:
+        """Record end-to-end times once the chunk has been sent (``elapsed_s``: since the payload arrived), and the
+        outcome of an ``act(record=False)`` that took ``infer_s``."""
+        if infer_s is not None:
+            self._ok(transport, infer_s)
         self.metrics.child(self.metrics.request, transport).observe(elapsed_s)
         if obs_stamp_ns:
             age = (time.time_ns() - obs_stamp_ns) / 1e9
@@ -125,7 +133,7 @@ class PolicyHost:
         with self._swap_lock:
             old = self._policy
             self._policy = policy
-            self._recent = deque(maxlen=QUICK_CALLS)
+            self._streak = 0
             self.swaps += 1
             self.metrics.swaps.inc()
         log.info("policy swapped: %s -> %s", old.metadata.get("policy_id"), policy.metadata.get("policy_id"))

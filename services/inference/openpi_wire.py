@@ -1,5 +1,6 @@
 """The openpi-client websocket protocol and the plain ``/v1/act`` body, as data: observation dicts in, response
-dicts out. Transport-free: ``app`` moves the bytes.
+dicts out, and ``OpenpiSession``, the protocol of one connection (frame bytes in, reply out). Transport-free:
+``ws_server`` (the dedicated port) and ``app`` (the uvicorn routes) only move the bytes.
 
 Protocol (openpi ``WebsocketPolicyServer`` / ``openpi_client.WebsocketClientPolicy``): on connect the server sends
 the policy metadata (a msgpack map); then each binary frame from the client is one msgpack observation dict
@@ -31,6 +32,7 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import logging
 import time
 from typing import Any
 
@@ -42,15 +44,20 @@ from shared.codec_fast import Bail
 from shared.errors import DecodeError
 from shared.images import EncodedImage, image_header_shape
 from shared.messages import ActionChunk, Observation
+from services.inference.host import INLINE_MAX_BYTES, PolicyHost
 from services.inference.policy import ObservationError
 
 KEYS = ("state", "images", "prompt", "robot_id", "step", "dq", "last_command", "seq", "stamp_ns")
+_KEYSET = frozenset(KEYS)
 _FIELD_TO_KEY = {"q": "state", "instruction": "prompt"}
 _MAGIC = ((b"\xff\xd8", "jpeg"), (b"\x89PNG\r\n\x1a\n", "png"))
 _SCHEMA = {"name": Observation.SCHEMA, "version": Observation.VERSION}
-_ZEROS = np.zeros(24, np.float32)
+_ZEROS = np.zeros(24, np.float32)  # the default dq
 _ZEROS.setflags(write=False)
+_ZEROS_WIRE = codec.pack_ndarray(_ZEROS)  # ... as a wire map, for the compiled check (its quickest form)
 _FAST = codec.fast_path(Observation)  # the compiled check of the schema (None if the codec has none for it)
+NOT_BINARY = "bad observation: frames must be binary msgpack maps"
+log = logging.getLogger("ew2d.inference.openpi")
 
 
 def observation_from_dict(d: Any, source: str = "openpi") -> Observation:
@@ -81,7 +88,7 @@ def decode_msgpack(data: bytes, source: str = "openpi") -> Observation:
             if full:
                 return _FAST(raw)
             check_keys(raw)
-            return _FAST(_as_observation(raw, source, raw["images"]))
+            return _FAST(_as_observation(raw, source, raw["images"], _ZEROS_WIRE))
         except Bail:
             pass
     d = codec.unpack(data)
@@ -92,21 +99,20 @@ def check_keys(d: Any) -> None:
     """ObservationError unless ``d`` is a map of known openpi keys with the required ones."""
     if type(d) is not dict:
         raise ObservationError("observation", "must be a map", type(d).__name__)
-    unknown = [k for k in d if k not in KEYS]
-    if unknown:
-        raise ObservationError(sorted(map(str, unknown))[0], f"unknown observation key; valid: {', '.join(KEYS)}")
-    for key in ("state", "images"):
-        if key not in d:
-            raise ObservationError(key, "Field required")
+    if not _KEYSET.issuperset(d) or "state" not in d or "images" not in d:
+        unknown = [k for k in d if k not in _KEYSET]
+        if unknown:
+            raise ObservationError(sorted(map(str, unknown))[0], f"unknown observation key; valid: {', '.join(KEYS)}")
+        raise ObservationError("state" if "state" not in d else "images", "Field required")
 
 
-def _as_observation(d: dict, source: str, images: Any) -> dict:
+def _as_observation(d: dict, source: str, images: Any, zeros: Any = _ZEROS) -> dict:
     """The Observation wire map of an openpi dict (header built here; defaults filled in)."""
     state = d["state"]
     header = {"schema": _SCHEMA, "seq": d.get("seq", 0), "stamp_ns": d.get("stamp_ns") or time.time_ns(),
               "source": source}
     return {"header": header, "robot_id": d.get("robot_id", "openpi"), "step": d.get("step", 0), "q": state,
-            "dq": d.get("dq", _ZEROS), "last_command": d.get("last_command", state), "images": images,
+            "dq": d.get("dq", zeros), "last_command": d.get("last_command", state), "images": images,
             "instruction": d.get("prompt", ""), "mode": "policy"}
 
 
@@ -170,6 +176,57 @@ def response_dict(chunk: ActionChunk, infer_s: float, prev_total_s: float | None
     timing = {"infer_ms": infer_s * 1e3}
     if prev_total_s is not None:
         timing["prev_total_ms"] = prev_total_s * 1e3
-    return {"actions": np.asarray(chunk.actions, np.float32), "obs_seq": chunk.obs_seq,
+    return {"actions": codec.pack_ndarray(np.asarray(chunk.actions, np.float32)), "obs_seq": chunk.obs_seq,
             "obs_stamp_ns": chunk.obs_stamp_ns, "dt": chunk.dt, "policy_id": chunk.policy_id,
             "server_timing": timing}
+
+
+class OpenpiSession:
+    """The openpi protocol of one connection over ``host``, whatever moves the bytes: send ``hello()`` first; per
+    frame (bytes, or str for a text frame) call ``answer`` -- where ``inline(len(frame))`` says so, on the event
+    loop, else on a worker thread -- send what it returns (bytes as a binary frame, str as a text frame: the error
+    the client raises), then call ``sent`` with the time the frame arrived. One frame at a time. Only decoding,
+    the policy and packing the reply come before the send; the metrics are recorded by ``sent``."""
+
+    __slots__ = ("host", "transport", "prev_total_s", "_infer_s")
+
+    def __init__(self, host: PolicyHost, transport: str = "websocket"):
+        self.host, self.transport = host, transport
+        self.prev_total_s: float | None = None  # reported to the client as server_timing.prev_total_ms
+        self._infer_s = 0.0
+
+    def hello(self) -> bytes:
+        return codec.packb(self.host.metadata)
+
+    def inline(self, nbytes: int) -> bool:
+        """Whether a frame of ``nbytes`` is answered on the caller's event loop (a quick policy, a small frame)."""
+        return nbytes <= INLINE_MAX_BYTES and self.host.quick
+
+    def answer(self, frame: bytes | str) -> tuple[bytes | str, ActionChunk | None, Observation | None]:
+        """(reply, chunk, observation): the msgpack reply, or the error text (chunk None). The observation comes
+        back so the caller frees its buffers after sending the reply, off the client's wait."""
+        host = self.host
+        if type(frame) is not bytes:
+            if type(frame) is str:
+                host.bad_input(self.transport)
+                return NOT_BINARY, None, None
+            frame = bytes(frame)
+        try:
+            obs = decode_msgpack(frame)
+        except DecodeError as e:
+            host.bad_input(self.transport)
+            return f"bad observation: {e}", None, None
+        try:
+            chunk, self._infer_s = host.act(obs, self.transport, record=False)
+        except DecodeError as e:  # the policy's own check (missing camera, wrong size): counted by host.act
+            return f"bad observation: {e}", None, obs
+        except Exception as e:
+            log.exception("openpi inference failed")
+            return f"inference failed: {type(e).__name__}: {e}", None, obs
+        return codec.packb(response_dict(chunk, self._infer_s, self.prev_total_s)), chunk, obs
+
+    def sent(self, chunk: ActionChunk | None, t0: float) -> None:
+        """The reply to the frame that arrived at ``t0`` (perf_counter) is sent: record the outcome and times."""
+        if chunk is not None:
+            self.prev_total_s = total = time.perf_counter() - t0
+            self.host.finished(self.transport, total, chunk.obs_stamp_ns, self._infer_s)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from shared.kit import CommaList, Identifier, default_instance
@@ -21,6 +21,9 @@ class InferenceSettings(BaseSettings):
     # HTTP / websocket
     host: str = Field("127.0.0.1", description="HTTP bind address")
     port: int = Field(8000, ge=0, le=65535, description="HTTP port (0 = any free port, printed in the READY line)")
+    ws_port: int | None = Field(None, ge=0, le=65535,
+                                description="openpi websocket port (0 = any free port, printed in the READY line; "
+                                            "default: the HTTP port + 1, any free one when that is 0)")
     http: bool = Field(True, description="serve HTTP and the openpi websocket")
     api_key: str | None = Field(None, description="require 'Authorization: Api-Key <key>' (or Bearer) on HTTP and ws")
     # model
@@ -49,3 +52,9 @@ class InferenceSettings(BaseSettings):
         if bad:
             raise ValueError(f"unknown modes {bad}; valid: {', '.join(MODES)}")
         return v
+
+    @model_validator(mode="after")
+    def _ws_port(self) -> InferenceSettings:
+        if self.ws_port is None:
+            self.ws_port = self.port + 1 if 0 < self.port < 65535 else 0
+        return self
