@@ -1,5 +1,6 @@
-"""The real server as an OS process: zenoh through a `python -m shared.bus` router, uvicorn on 127.0.0.1, and
-openpi_client.WebsocketClientPolicy unmodified. The three transports answer the same observation identically."""
+"""The real server as an OS process: zenoh through a `python -m shared.bus` router, uvicorn on 127.0.0.1, the openpi
+websocket on its own port, and openpi_client.WebsocketClientPolicy unmodified. The transports answer the same
+observation identically."""
 
 from __future__ import annotations
 
@@ -29,15 +30,18 @@ def stack(tmp_path_factory):
     router = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{zport}")
     wait_line(router, "READY")
     env = {**router_env(zport), "EW2D_KEY_PREFIX": "ew2d"}
-    hport = free_port()
-    server = spawn("services.inference", "--port", str(hport), "--api-key", KEY, "--instance", "inf-test", env=env)
+    hport, wsport = free_port(), free_port()
+    server = spawn("services.inference", "--port", str(hport), "--ws-port", str(wsport), "--api-key", KEY,
+                   "--instance", "inf-test", env=env)
     try:
-        wait_line(server, "READY")
+        line = wait_line(server, "READY")
+        assert line.split() == ["READY", f"http://127.0.0.1:{hport}", f"ws://127.0.0.1:{wsport}"]
         with pytest.MonkeyPatch.context() as mp:  # this process's own sessions read the env; restored after
             for k, v in env.items():
                 mp.setenv(k, v)
             with open_session(BusSettings()) as session:
                 yield {"session": session, "url": f"http://127.0.0.1:{hport}", "port": hport, "env": env,
+                       "ws": f"ws://127.0.0.1:{wsport}",
                        "server": server, "tmp": tmp_path_factory.mktemp("ckpt")}
     finally:
         stop(server)
@@ -68,12 +72,14 @@ def test_three_transports_return_the_same_chunk(stack):
     assert r.status_code == 200, r.text
     via_http = codec.decode(r.content, ActionChunk)
     via_zenoh = zenoh_chunk(stack["session"], obs)
-    client = WebsocketClientPolicy("127.0.0.1", stack["port"], api_key=KEY)
+    client = WebsocketClientPolicy(stack["ws"], api_key=KEY)  # the dedicated port
     assert client.get_server_metadata()["trained"] is False
     via_ws = client.infer(openpi_dict(obs))
     assert via_ws["actions"].shape == (50, 24) and via_ws["actions"].dtype == np.float32
+    route = WebsocketClientPolicy("127.0.0.1", stack["port"], api_key=KEY)  # the HTTP port's route
     np.testing.assert_array_equal(via_http.actions, via_zenoh.actions)
     np.testing.assert_array_equal(via_http.actions, via_ws["actions"])
+    np.testing.assert_array_equal(via_http.actions, route.infer(openpi_dict(obs))["actions"])
     assert via_zenoh.obs_seq == 41 and via_zenoh.obs_stamp_ns == obs.header.stamp_ns
     # and the same as the model called directly in this process (same seed, same config)
     from services.inference.policy import LocalModelPolicy
@@ -110,8 +116,9 @@ def test_remote_policy_plugs_into_another_host(stack):
 def test_auth_is_enforced_on_http_and_websocket(stack):
     assert httpx.get(stack["url"] + "/v1/metadata").status_code == 401
     assert httpx.get(stack["url"] + "/healthz").json()["status"] == "ok"
-    with pytest.raises(Exception, match="403"):
-        WebsocketClientPolicy("127.0.0.1", stack["port"], api_key="wrong")
+    for url in (stack["ws"], stack["url"].replace("http", "ws")):  # the dedicated port and the HTTP port's route
+        with pytest.raises(Exception, match="403"):
+            WebsocketClientPolicy(url, api_key="wrong")
 
 
 def test_zenoh_serves_several_robots_and_survives_bad_messages(stack):

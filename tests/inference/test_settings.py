@@ -20,6 +20,16 @@ def test_env_then_flags(monkeypatch):
     s = build_settings(["--port", "9002", "--checkpoint", "/x/p.safetensors", "--no-zenoh", "--cadence", "every_k"])
     assert s.port == 9002 and str(s.checkpoint) == "/x/p.safetensors" and s.zenoh is False
     assert s.cadence == "every_k" and s.api_key == "abc" and s.http is True
+    assert s.ws_port == 9003  # the HTTP port + 1 unless given
+
+
+def test_websocket_port():
+    assert InferenceSettings().ws_port == 8001
+    assert InferenceSettings(port=0).ws_port == 0  # any free port, as HTTP's
+    assert build_settings(["--port", "0", "--ws-port", "9100"]).ws_port == 9100
+    assert build_settings(["--ws-port", "0"]).ws_port == 0
+    with pytest.raises(SystemExit):
+        build_settings(["--ws-port", "70000"])
 
 
 def test_bad_settings_name_the_field(monkeypatch):
