@@ -12,5 +12,19 @@ demonstrations into the shared action space, so there is one implementation):
 - ``anchored``: ``anchored_delta_cmd`` / ``Anchor``, Anchored Delta-Cmd, paper eq. (20);
 - ``retarget``: ``Retargeter``, the pipeline composing them into A_t (paper eq. (6)).
 
-The service (input sources, input hygiene, takeover flow, DAgger recording, ``__main__``) is still to come.
+Operator input (logic transport-free; the two transports are thin adapters):
+
+- ``packet``: ``OperatorPacket`` / ``SidePacket``, one operator sample (pose, tracked, fingers, buttons, seq,
+  device stamp, stream, arrival), validated with the field named; ``packet_from_message`` / ``to_message``;
+- ``sources``: the ``InputSource`` interface (``poll`` / ``latest`` / ``stats`` / ``close``), ``PacketSink``,
+  ``QueuedSource`` (bounded);
+- ``zenoh_source``: ``ZenohSource``, ``OperatorInput`` on ``teleop_input(operator)`` (adapter: zenoh);
+- ``bridge_protocol`` / ``bridge``: the headset websocket protocol (JSON / msgpack) and ``bridge_router(sink,
+  api_key)`` (adapter: FastAPI); README.md documents the protocol;
+- ``expert_replay`` / ``synthetic``: ``ExpertTrajectory`` (an expert episode by FK), ``SyntheticOperator`` and
+  ``SYNTHETIC_CONFIGS`` ("clean", "realistic", "harsh");
+- ``hygiene`` / ``hygiene_config`` / ``gate``: ``InputHygiene`` (stale, reordered, superseded, implausible
+  packets rejected and counted) and the ``TrackingGate`` (bridge short gaps, HOLD, RELEASE).
+
+The service (takeover flow, DAgger recording, ``__main__``) is still to come.
 """
