@@ -1,0 +1,215 @@
+"""The operator side of takeover (transport-free, clock injected): what the teleop loop sends each control tick.
+
+``TakeoverSession.step(packets)`` runs once per robot control tick: packets -> ``InputHygiene`` (validation, the
+tracking gate) -> ``Retargeter`` -> ``Output(command, events)``; the node publishes ``command`` as a JointCommand
+on ``cmd/teleop`` and each event as a TakeoverEvent. What comes back from the robot goes in through
+``on_observation`` (its executed command) and ``on_event`` (its decisions); ``request()`` / ``release()`` are the
+operator's wishes from HTTP (buttons ``engage`` / ``release`` in the packets do the same).
+
+Phases (``phase``):
+
+    idle        no robot command or no good input yet (or since a release by tracking loss): nothing is sent
+    preview     arms anchored at the robot's command at t0 (``Retargeter.start``, paper eq. (7), Appendix A), the
+                operator's relative motion streamed as the preview; the robot only stores it (its mux executes
+                teleop commands only while engaged) and judges a request against it
+    requested   ``request`` sent with the preview just before it; waiting for ``engaged`` / ``rejected``
+    anchoring   ``engaged``: waiting for the robot's first observation in mode teleop, whose ``last_command`` is the
+                robot's command at t_take (it holds it until our first command); nothing is sent meanwhile
+    engaged     Anchored Delta-Cmd (``Retargeter.take_over``, paper eq. (20), Appendix A): the first command is
+                the robot's command exactly, then the operator's motion since t_take
+
+    idle -> preview -> requested -> anchoring -> engaged -> (release: button / HTTP) -> preview
+    requested -(rejected: reason kept in ``last_reason``, retry after ``retry_after_s``)-> preview
+    any -(hygiene RELEASE: prolonged tracking loss)-> released sent if the robot was held -> idle
+
+While the hygiene holds (a gap longer than its budget), ``engaged`` re-sends the last safe command every tick; the
+preview stops. ``auto_request`` sends a request whenever the preview is within the tolerances of the robot's
+command (the mux's own check), for operators without buttons (the synthetic one).
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable, NamedTuple
+
+import numpy as np
+
+from services.teleop.hygiene import InputHygiene
+from services.teleop.packet import OperatorPacket
+from services.teleop.retarget import Retargeter
+from shared import action_layout as al
+
+PHASES = ("idle", "preview", "requested", "anchoring", "engaged")
+HELD = ("requested", "anchoring", "engaged")  # the robot may be ours: a tracking-loss release must be sent
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    operator_id: str = "operator"
+    arm_tolerance: float = 0.35  # rad: the robot's takeover tolerance (auto_request asks only within it)
+    hand_tolerance: float = 0.35  # normalised
+    auto_request: bool = False  # request whenever aligned (no buttons needed)
+    retry_after_s: float = 1.0  # after a rejection or an unanswered request
+    reply_timeout_s: float = 1.0  # a request unanswered this long is given up (counted)
+    anchor_timeout_s: float = 0.5  # no teleop-mode observation this long after engaged: anchor at the latest one
+    button_threshold: float = 0.5  # a button value at or above this is pressed
+
+
+class Output(NamedTuple):
+    command: np.ndarray | None  # (24,) to send on cmd/teleop this tick, or None
+    events: tuple[tuple[str, str], ...]  # (kind, reason) TakeoverEvents to send: "request" | "released"
+
+
+def misalignment(command: np.ndarray, preview: np.ndarray, arm_tol: float, hand_tol: float) -> str:
+    """The first group where ``preview`` is farther from ``command`` than its tolerance ('' when aligned)."""
+    for group in al.GROUPS:
+        tol = arm_tol if group.kind == "arm" else hand_tol
+        diff = np.abs(np.asarray(preview)[group.slice] - np.asarray(command)[group.slice])
+        if diff.max() > tol:
+            return f"{al.NAMES[group.slice.start + int(np.argmax(diff))]} off by {diff.max():.3f} (tolerance {tol})"
+    return ""
+
+
+class TakeoverSession:
+    def __init__(self, retargeter: Retargeter, hygiene: InputHygiene, config: SessionConfig = SessionConfig(),
+                 clock: Callable[[], float] = time.monotonic):
+        self.retargeter, self.hygiene, self.config, self.clock = retargeter, hygiene, config, clock
+        self.phase = "idle"
+        self.counters: collections.Counter[str] = collections.Counter()
+        self.last_reason = ""  # the robot's last rejection (or why the session released)
+        self.robot_command: np.ndarray | None = None  # the robot's latest executed command
+        self.robot_mode = ""
+        self.preview: np.ndarray | None = None
+        self._obs_count = 0
+        self._mode = ""  # robot_mode as of this tick
+        self._since = 0.0  # when the current phase began
+        self._retry_at = -np.inf
+        self._anchor_after = 0  # observation count at ``engaged``
+        self._wishes: collections.deque[str] = collections.deque()  # "request" / "release" (any thread)
+        self._events: collections.deque[tuple[str, str]] = collections.deque()  # robot decisions (any thread)
+        self._buttons: dict[str, bool] = {}
+        self._lock = threading.Lock()
+
+    # ---- inputs from the robot and the operator (any thread)
+    def on_observation(self, last_command, mode: str) -> None:
+        with self._lock:
+            self.robot_command = np.asarray(last_command, np.float64).copy()
+            self.robot_mode = mode
+            self._obs_count += 1
+
+    def on_event(self, kind: str, operator_id: str, reason: str = "") -> None:
+        """A robot decision (``engaged`` / ``rejected`` / ``released``); other operators' are ignored."""
+        if operator_id == self.config.operator_id and kind in ("engaged", "rejected", "released"):
+            with self._lock:
+                self._events.append((kind, reason))
+
+    def request(self) -> None:
+        with self._lock:
+            self._wishes.append("request")
+
+    def release(self) -> None:
+        with self._lock:
+            self._wishes.append("release")
+
+    # ---- the control tick
+    def step(self, packets: Iterable[OperatorPacket]) -> Output:
+        d = self.hygiene.step(packets)
+        now = self.clock()
+        with self._lock:
+            wishes, self._wishes = list(self._wishes), collections.deque()
+            events, self._events = list(self._events), collections.deque()
+            robot, obs_count, self._mode = self.robot_command, self._obs_count, self.robot_mode
+        wishes += self._pressed(d.packet)
+        out: list[tuple[str, str]] = []
+        for kind, reason in events:
+            self._robot_decided(kind, reason, now, obs_count)
+        if d.state == "released":
+            if self.phase in HELD:
+                out.append(("released", "tracking lost"))
+                self.last_reason = "released: tracking lost"
+                self.counters["released_tracking"] += 1
+            self._enter("idle", now)
+            self.hygiene.rearm()
+            return Output(None, tuple(out))
+        if self.phase == "idle" and d.inputs is not None and robot is not None:
+            self.preview = self.retargeter.start(robot, d.inputs).action
+            self._enter("preview", now)
+            return Output(self.preview, ())
+        if "release" in wishes and self.phase in HELD:
+            return self._released_by_operator(now)
+        if self.phase == "anchoring":
+            return self._anchor(d.inputs, robot, obs_count, now)
+        if self.phase == "engaged":
+            cmd = self.retargeter.step(d.inputs).action if d.inputs is not None else self.retargeter.last_command
+            self.counters["commands" if d.inputs is not None else "held"] += 1
+            return Output(cmd, ())
+        if self.phase in ("preview", "requested") and d.inputs is not None:
+            self.preview = self.retargeter.step(d.inputs).action
+            if self.phase == "requested" and now - self._since > self.config.reply_timeout_s:
+                self.counters["request_timeouts"] += 1
+                self._retry_at = now + self.config.retry_after_s
+                self._enter("preview", now)
+            if self.phase == "preview" and robot is not None and self._should_request(wishes, robot, now):
+                self.counters["requests"] += 1
+                self._enter("requested", now)
+                out.append(("request", ""))
+            return Output(self.preview, tuple(out))
+        return Output(None, ())
+
+    # ---- helpers
+    def _should_request(self, wishes: list[str], robot: np.ndarray, now: float) -> bool:
+        if "request" in wishes:
+            return True
+        c = self.config
+        return c.auto_request and now >= self._retry_at and not misalignment(
+            robot, self.preview, c.arm_tolerance, c.hand_tolerance)
+
+    def _robot_decided(self, kind: str, reason: str, now: float, obs_count: int) -> None:
+        self.counters[f"robot_{kind}"] += 1
+        if kind == "engaged" and self.phase in ("requested", "preview"):
+            self._anchor_after = obs_count
+            self._enter("anchoring", now)
+        elif kind == "rejected" and self.phase == "requested":
+            self.last_reason = f"rejected: {reason}"
+            self._retry_at = now + self.config.retry_after_s
+            self._enter("preview", now)
+        elif kind == "released" and self.phase in HELD:  # the robot let go (episode reset, another reason)
+            self.last_reason = f"released by the robot: {reason}" if reason else "released by the robot"
+            self._enter("idle", now)  # re-anchor the preview at the robot's new command
+
+    def _anchor(self, inputs, robot, obs_count: int, now: float) -> Output:
+        fresh = obs_count > self._anchor_after and self._mode == "teleop"
+        if inputs is None or robot is None or not (fresh or now - self._since > self.config.anchor_timeout_s):
+            return Output(None, ())
+        cmd = self.retargeter.take_over(robot, inputs).action  # = the robot's command at t_take
+        self.counters["engagements"] += 1
+        self.last_reason = ""
+        self._enter("engaged", now)
+        return Output(cmd, ())
+
+    def _released_by_operator(self, now: float) -> Output:
+        self.counters["released_operator"] += 1
+        self._retry_at = now + self.config.retry_after_s  # auto_request must not take it straight back
+        self._enter("preview", now)  # the preview goes on from the command the operator left the robot at
+        return Output(None, (("released", "operator"),))
+
+    def _pressed(self, packet: OperatorPacket | None) -> list[str]:
+        """Rising edges of the ``engage`` / ``release`` buttons."""
+        out = []
+        buttons = {} if packet is None else packet.buttons
+        for name, wish in (("engage", "request"), ("release", "release")):
+            down = float(buttons.get(name, 0.0)) >= self.config.button_threshold
+            if down and not self._buttons.get(name, False):
+                out.append(wish)
+            self._buttons[name] = down
+        return out
+
+    def _enter(self, phase: str, now: float) -> None:
+        self.phase, self._since = phase, now
+
+    def stats(self) -> dict:
+        return {"phase": self.phase, "last_reason": self.last_reason, "robot_mode": self.robot_mode,
+                **{k: int(v) for k, v in sorted(self.counters.items())}}
