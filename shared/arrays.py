@@ -14,8 +14,7 @@ from typing import Annotated, Any, Callable
 import numpy as np
 from pydantic import BeforeValidator, PlainSerializer, WithJsonSchema
 
-from shared.errors import DecodeError
-from shared.images import MAX_IMAGE_SIDE, EncodedImage
+from shared.images import MAX_IMAGE_SIDE, EncodedImage, image_from_wire
 
 
 def _check_shape(a: np.ndarray, shape: tuple[int | None, ...], bounds: tuple[int, int] | None) -> None:
@@ -83,29 +82,31 @@ class ArraySpec:
 
 def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
     """``from_wire`` of a spec, specialised to its shape: a vector of fixed length, a shape whose first dimension
-    alone is free (an (N, 24) chunk), or any. Each checks the map, then views the bytes, tests finiteness (a dot
-    product with zeros, see ``_all_finite``) and copies; the tail is written out in each, as it is the hot path."""
+    alone is free (an (N, 24) chunk), or any. Each checks the map, tests finiteness on the bytes (``_finite``) and
+    returns a read-only view of them -- the bytes object the unpacker made is the array's, nobody else holds it, and
+    it cannot change. The tail is written out in each, as it is the hot path."""
     dtype, finite, shape = spec.dtype, spec.finite, spec.shape
     wire_dtype, itemsize, frombuffer = dtype.str, dtype.itemsize, np.frombuffer
     lo, hi = spec.bounds or (0, 1 << 62)
+    suspect = SUSPECT.get(itemsize)
 
-    if spec.fixed and len(shape) == 1:
-        want, nbytes, zeros = list(shape), shape[0] * itemsize, np.zeros(shape[0], dtype)
+    if spec.fixed and len(shape) == 1 and shape[0] <= SCAN_MAX:
+        want, nbytes, top = list(shape), shape[0] * itemsize, itemsize - 1
 
         def vector(m: dict, max_bytes: int) -> np.ndarray | None:
             data, dims = m.get(b"data"), m.get(b"shape")
             if (type(data) is not bytes or len(data) != nbytes or m.get(b"dtype") != wire_dtype or dims != want
                     or type(dims[0]) is not int or nbytes > max_bytes):
                 return None
-            flat = frombuffer(data, dtype)
-            if finite and flat.dot(zeros) != 0:
-                return None  # NaN or Inf
-            return flat.copy()
+            if finite and 1 in data[top::itemsize].translate(suspect):  # a huge or non-finite value: exactly
+                flat = frombuffer(data, dtype)
+                return flat if _all_finite(flat) else None
+            return frombuffer(data, dtype)
 
         return vector
     if shape and shape[0] is None and None not in shape[1:]:
         rest, row_bytes = list(shape[1:]), math.prod(shape[1:]) * itemsize
-        zeros: dict[int, np.ndarray] = {}  # by length: a chunk's length seldom changes
+        zeros: dict[int, np.ndarray] = {}  # by length, for the dot product: a chunk's length seldom changes
 
         def first_free(m: dict, max_bytes: int) -> np.ndarray | None:
             data, dims = m.get(b"data"), m.get(b"shape")
@@ -115,16 +116,18 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
                 return None
             flat = frombuffer(data, dtype)
             if finite:
-                z = zeros.get(flat.size)
-                if z is None:
-                    if flat.size > 1 << 16:
-                        return flat.reshape(dims).copy() if _all_finite(flat) else None
-                    if len(zeros) >= 16:
-                        zeros.clear()
-                    z = zeros[flat.size] = np.zeros(flat.size, dtype)
-                if flat.dot(z) != 0:
-                    return None
-            return flat.reshape(dims).copy()
+                if flat.size <= SCAN_MAX or flat.size > 1 << 16:
+                    if not _finite(data, flat):
+                        return None
+                else:
+                    z = zeros.get(h)
+                    if z is None:
+                        if len(zeros) >= 16:
+                            zeros.clear()
+                        z = zeros[h] = np.zeros(flat.size, dtype)
+                    if flat.dot(z) != 0:
+                        return None
+            return flat.reshape(dims)
 
         return first_free
 
@@ -138,11 +141,27 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
         if len(data) != math.prod(dims) * itemsize or len(data) > max_bytes:
             return None
         flat = frombuffer(data, dtype)
-        if finite and not _all_finite(flat):
+        if finite and not _finite(data, flat):
             return None
-        return flat.reshape(dims).copy()
+        return flat.reshape(dims)
 
     return any_shape
+
+
+# A little-endian float's last byte holds its sign and the top of its exponent: a non-finite value (exponent all
+# ones) has all of these bits set. ``bytes.translate`` maps each such byte to 1 and every other byte to 0, so a 1
+# in the last bytes of the elements marks a value to test exactly (NaN, Inf, or a few huge finite ones); the common
+# array needs one pass over its bytes, and no numpy call.
+SUSPECT = {n: bytes(int(b & mask == mask) for b in range(256)) for n, mask in ((2, 0x7C), (4, 0x7F), (8, 0x7F))}
+SCAN_MAX = 128  # elements; beyond, the dot product of ``_all_finite`` is faster than the strided slice
+
+
+def _finite(data: bytes, flat: np.ndarray) -> bool:
+    """Whether the float array ``flat`` viewing the little-endian ``data`` holds no NaN/Inf."""
+    n = flat.itemsize
+    if flat.size <= SCAN_MAX and 1 not in data[n - 1::n].translate(SUSPECT[n]):
+        return True
+    return _all_finite(flat)
 
 
 def _ints(dims: list) -> bool:
@@ -192,14 +211,7 @@ class _ImageValidator:
     def __call__(self, v: Any) -> np.ndarray | EncodedImage:
         return v if isinstance(v, EncodedImage) else self.pixels(v)
 
-    def from_wire(self, m: dict, max_bytes: int) -> EncodedImage | None:
-        fmt, data, shape = m.get(b"__image__"), m.get(b"data"), m.get(b"shape")
-        if b"__ndarray__" in m or type(fmt) is not str or data is None or shape is None:
-            return None  # an ndarray map first, as the slow path revives it; str keys, bytes formats: the slow path
-        try:
-            return EncodedImage(data, fmt, shape)
-        except DecodeError:
-            return None
+    from_wire = staticmethod(image_from_wire)
 
 
 # One image: an RGB uint8 (H, W, 3) array, or an EncodedImage still in its wire form (decoded lazily).

@@ -9,7 +9,8 @@ interoperate (its ``__npgeneric__`` scalars are read too). Images (the fields in
 
 ``decode`` validates, in order: size, msgpack framing, structure, schema name and version, ndarray dtype / shape /
 byte length, image headers, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
-``DecodeError`` whose message names the field and the bad value. The wire level is ``shared.codec_wire``; a
+``DecodeError`` whose message names the field and the bad value. Decoded arrays are read-only views of the bytes
+they arrived in (no copy; ``np.array(a)`` for a writable one); images keep their compressed bytes. The wire level is ``shared.codec_wire``; a
 message of a known schema first takes the fast path of ``shared.codec_fast`` (the same checks, compiled from the
 models, without pydantic's per-field overhead), and anything it does not vouch for takes the slow one
 (``validate(unpack(data))``), so both accept and reject exactly the same payloads.
@@ -223,16 +224,18 @@ def fast_path(cls: type[M], limits: Limits = DEFAULT_LIMITS):
 def decode(data: bytes, expected: type[M] | None = None, limits: Limits = DEFAULT_LIMITS) -> M:
     """msgpack bytes -> validated message. Raises ``DecodeError`` naming the bad field."""
     raw = unpack_plain(data, limits)
-    # the class header.schema names, if known (and expected): its fast path; anything odd goes the slow way
-    header = raw.get("header") if type(raw) is dict else None
-    schema = header.get("schema") if type(header) is dict else None
-    name = schema.get("name") if type(schema) is dict else None
-    cls = MESSAGE_TYPES.get(name) if type(name) is str else None
-    if cls is not None and (expected is None or cls is expected):
-        check = _DEFAULT_CHECKS[cls] if limits is DEFAULT_LIMITS else fast_path(cls, limits)
-        if check is not None:
-            try:
-                return check(raw)
-            except Bail:
-                pass
+    if expected is not None:  # its fast path checks header.schema too (the model validator): another one bails
+        check = _DEFAULT_CHECKS.get(expected)
+    else:  # the class header.schema names, if known; anything odd goes the slow way
+        header = raw.get("header") if type(raw) is dict else None
+        schema = header.get("schema") if type(header) is dict else None
+        name = schema.get("name") if type(schema) is dict else None
+        check = _DEFAULT_CHECKS.get(MESSAGE_TYPES.get(name)) if type(name) is str else None
+    if check is not None and limits is not DEFAULT_LIMITS:
+        check = fast_path(check.model, limits)
+    if check is not None:
+        try:
+            return check(raw)
+        except Bail:
+            pass
     return validate(revive(raw, (), limits), expected)

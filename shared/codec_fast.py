@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, PlainSerializer, WithJsonSchema
 from pydantic.fields import FieldInfo
 
-from shared.arrays import ArraySpec
+from shared.arrays import SCAN_MAX, SUSPECT, ArraySpec
 from shared.codec_wire import MAX_NDIM, Limits, revive_marker
 
 _CONFIG_OK = {"extra": ("forbid",), "arbitrary_types_allowed": (True, False), "populate_by_name": (True, False),
@@ -49,7 +49,7 @@ def compile_model(cls: type[BaseModel], limits: Limits) -> Callable[[Any], BaseM
         return None
     exec(compile(gen.text(), f"<fast path of {cls.__name__}>", "exec"), gen.ns)  # noqa: S102 (our own source)
     fn = gen.ns[entry]
-    fn.source = gen.text()
+    fn.source, fn.model = gen.text(), cls
     return fn
 
 
@@ -62,19 +62,20 @@ def source(cls: type[BaseModel], limits: Limits | None = None) -> str:
 
 class _Gen:
     def __init__(self, limits: Limits):
-        self.limits, self.defs, self.models, self.count = limits, [], {}, 0
-        self.ns: dict[str, Any] = {"Bail": Bail, "MISSING": object(), "new": object.__new__,
-                                   "setattr": object.__setattr__, **{  # BaseModel's slots, set as model_construct does
-                                       f"set_{slot}": BaseModel.__dict__[f"__pydantic_{slot}__"].__set__
-                                       for slot in ("fields_set", "extra", "private")}}
+        self.limits, self.defs, self.models, self.count, self.bound = limits, [], {}, 0, {}
+        self.ns: dict[str, Any] = {"Bail": Bail, "new": object.__new__, **{  # BaseModel's slots, as model_construct
+            f"set_{slot}": BaseModel.__dict__[f"__{slot}__"].__set__  # sets them (the descriptors, not setattr)
+            for slot in ("dict", "pydantic_fields_set", "pydantic_extra", "pydantic_private")}}
 
     def text(self) -> str:
         return "\n\n".join(self.defs) + "\n"
 
     def bind(self, prefix: str, obj: Any) -> str:
-        self.count += 1
-        name = f"{prefix}_{self.count}"
-        self.ns[name] = obj
+        name = self.bound.get(id(obj))
+        if name is None:  # each object once (it stays referenced by ns, so its id is not reused)
+            self.count += 1
+            name = self.bound[id(obj)] = f"{prefix}_{self.count}"
+            self.ns[name] = obj
         return name
 
     def model(self, cls: type[BaseModel]) -> str:
@@ -96,27 +97,26 @@ class _Gen:
         for i, (name, f) in enumerate(fields.items()):
             if f.validation_alias is not None and f.validation_alias != f.alias:
                 raise Unsupported(f"{cls.__name__}.{name}: a validation alias other than the alias")
-            where, key = f"{cls.__name__}.{name}", f.alias or name
+            where, key, x = f"{cls.__name__}.{name}", f.alias or name, f"f{i}"
             check = []
             if name in befores:
-                check += ["try:", f"    if {self.bind('before', befores[name])}(v) is not v:", "        raise Bail",
+                check += ["try:", f"    if {self.bind('before', befores[name])}({x}) is not {x}:", "        raise Bail",
                           f"except {_CAUGHT}:", "    raise Bail from None"]
-            check += self.check(f.annotation, f.metadata, "v", f"f{i}", where)
+            check += self.check(f.annotation, f.metadata, x, x, where)
             if name in afters:
-                check += ["try:", f"    f{i} = {self.bind('after', afters[name])}(f{i})",
+                check += ["try:", f"    {x} = {self.bind('after', afters[name])}({x})",
                           f"except {_CAUGHT}:", "    raise Bail from None"]
-            if f.is_required() and not _admits_none(f.annotation):
-                body += [f"v = d[{key!r}]", *check]
+            if f.is_required():  # missing: a KeyError, caught below (Bail)
+                if len(check) == 1 and check[0].startswith(f"{x} = check_") and check[0].endswith(f"({x})"):
+                    body.append(check[0][:-len(x) - 1] + f"d[{key!r}])")  # a nested model: f0 = check_(d['header'])
+                else:
+                    body += [f"{x} = d[{key!r}]", *check]
                 continue
-            body += [f"v = d.get({key!r}, MISSING)", "if v is MISSING:"]
-            if f.is_required():
-                body.append("    raise Bail")
-            else:
-                if f.default_factory_takes_validated_data:
-                    raise Unsupported(f"{where}: a default factory of the validated data")
-                body += [f"    f{i} = {self.bind('default', f.get_default)}(call_default_factory=True)",
-                         f"    unset += ({name!r},)"]
-            body += ["else:", *_indent(check)]
+            if f.default_factory_takes_validated_data:
+                raise Unsupported(f"{where}: a default factory of the validated data")
+            body += ["try:  # present, as it mostly is: no cost", f"    {x} = d[{key!r}]", "except KeyError:",
+                     f"    {x} = {self.bind('default', f.get_default)}(call_default_factory=True)",
+                     f"    unset += ({name!r},)", *(["else:", *_indent(check)] if check else [])]
         every, n = self.bind("fields", frozenset(fields)), len(fields)
         body += [f"if len(d) != {n}{' - len(unset)' if optional else ''}:",
                  "    raise Bail  # a key that is no field's wire name: extra, or a field by its python name"]
@@ -126,10 +126,10 @@ class _Gen:
             body += [f"key = ({''.join(f'f{i}, ' for i in range(n))}{'unset' if optional else ''})",
                      f"m = {memo}.get(key)", "if m is not None:", "    return m"]
         body += [f"m = new({self.bind('cls', cls)})",
-                 "setattr(m, '__dict__', {" + ", ".join(f"{k!r}: f{i}" for i, k in enumerate(fields)) + "})",
-                 f"set_fields_set(m, set({every}))" if not optional else
-                 f"set_fields_set(m, set({every}) if not unset else set({every}) - set(unset))",
-                 "set_extra(m, None)", "set_private(m, None)"]
+                 "set_dict(m, {" + ", ".join(f"{k!r}: f{i}" for i, k in enumerate(fields)) + "})",
+                 f"set_pydantic_fields_set(m, set({every}))" if not optional else
+                 f"set_pydantic_fields_set(m, set({every}) if not unset else set({every}) - set(unset))",
+                 "set_pydantic_extra(m, None)", "set_pydantic_private(m, None)"]
         for d in dec.model_validators.values():
             if d.info.mode != "after" or _arity(d.func) != 1:
                 raise Unsupported(f"{cls.__name__}.{d.cls_var_name}: only one-argument mode='after' model validators")
@@ -147,7 +147,7 @@ class _Gen:
         """Statements that check the wire value in ``src`` and leave the field's value in ``dst`` (or raise Bail)."""
         cons, pattern, before = _constraints(metadata, where)
         origin = typing.get_origin(ann)
-        bail = ["    raise Bail", f"{dst} = {src}"]
+        bail = ["    raise Bail", *([f"{dst} = {src}"] if dst != src else [])]
         if before is not None:
             if cons or pattern or ann not in (Any, np.ndarray):
                 raise Unsupported(f"{where}: a before-validator on {ann}")
@@ -188,16 +188,18 @@ class _Gen:
             if len(args) != 2 or type(None) not in args:
                 raise Unsupported(f"{where}: unions other than X | None")
             inner = [a for a in args if a is not type(None)][0]
+            if src == dst:
+                return [f"if {src} is not None:", *_indent(self.sub(inner, src, dst, where) or ["pass"])]
             return [f"if {src} is None:", f"    {dst} = None", "else:", *_indent(self.sub(inner, src, dst, where))]
         if origin is dict:
             kt, vt = typing.get_args(ann)
             self.count += 1
-            k, x, kk, xx = (f"{p}{self.count}" for p in ("k", "x", "kk", "xx"))
+            k, x, out = (f"{p}{self.count}" for p in ("k", "x", "out"))
             tests = "".join(f" or len({src}) {op} {cons[c]!r}" for c, op in (("max_length", ">"), ("min_length", "<"))
                             if c in cons)
-            return [f"if type({src}) is not dict{tests}:", "    raise Bail", f"{dst} = {{}}",
-                    f"for {k}, {x} in {src}.items():", *_indent(self.sub(kt, k, kk, f"{where} keys")),
-                    *_indent(self.sub(vt, x, xx, f"{where} values")), f"    {dst}[{kk}] = {xx}"]
+            return [f"if type({src}) is not dict{tests}:", "    raise Bail", f"{out} = {{}}",
+                    f"for {k}, {x} in {src}.items():", *_indent(self.sub(kt, k, k, f"{where} keys")),
+                    *_indent(self.sub(vt, x, x, f"{where} values")), f"    {out}[{k}] = {x}", f"{dst} = {out}"]
         raise Unsupported(f"{where}: type {ann}")
 
     def sub(self, ann: Any, src: str, dst: str, where: str) -> list[str]:
@@ -207,13 +209,27 @@ class _Gen:
     def opaque(self, func: Callable, is_array: bool, src: str, dst: str) -> list[str]:
         """A field typed by its before-validator (arrays, images): a wire map the validator's ``from_wire`` vouches
         for (an ndarray already in the field's dtype and shape, an image map) takes it; any other value is revived
-        as the slow path revives it, then validated."""
-        lines = []
-        if hasattr(func, "from_wire") and (not isinstance(func, ArraySpec) or len(func.shape) <= MAX_NDIM):
-            lines = [f"{dst} = {self.bind('from_wire', func.from_wire)}({src}, {self.limits.max_array_bytes}) "
-                     f"if type({src}) is dict and {func.wire_marker!r} in {src} else None", f"if {dst} is None:"]
-        call = f"{dst} = {self.bind('revived', _revived(func, is_array, self.limits))}({src})"
-        return lines + ([f"    {call}"] if lines else [call])
+        as the slow path revives it, then validated. A short vector's common form is checked inline."""
+        revived = self.bind("revived", _revived(func, is_array, self.limits))
+        if not hasattr(func, "from_wire") or isinstance(func, ArraySpec) and len(func.shape) > MAX_NDIM:
+            return [f"{dst} = {revived}({src})"]
+        self.count += 1
+        got, fw = f"got{self.count}", self.bind("from_wire", func.from_wire)
+        lines = [f"{got} = {fw}({src}, {self.limits.max_array_bytes}) if type({src}) is dict and "
+                 f"{func.wire_marker!r} in {src} else None", f"{dst} = {revived}({src}) if {got} is None else {got}"]
+        spec = func if isinstance(func, ArraySpec) else None
+        if spec is None or not spec.fixed or len(spec.shape) != 1 or spec.shape[0] > SCAN_MAX:
+            return lines
+        n, size = spec.dtype.itemsize, spec.shape[0] * spec.dtype.itemsize
+        if size > self.limits.max_array_bytes:
+            return lines
+        cond = (f"type({src}) is dict and {func.wire_marker!r} in {src} and type(data_ := {src}.get(b'data')) is "
+                f"bytes and len(data_) == {size} and {src}.get(b'dtype') == {spec.dtype.str!r} and "
+                f"(dims_ := {src}.get(b'shape')) == {list(spec.shape)!r} and type(dims_[0]) is int")
+        if spec.finite:  # as from_wire tests it: see shared.arrays.SUSPECT
+            cond += f" and 1 not in data_[{n - 1}::{n}].translate({self.bind('suspect', SUSPECT[n])})"
+        view = f"{self.bind('frombuffer', np.frombuffer)}(data_, {self.bind('dtype', spec.dtype)})"
+        return [f"if {cond}:", f"    {dst} = {view}", "else:", *_indent(lines)]
 
 
 def _revived(func: Callable, is_array: bool, limits: Limits) -> Callable[[Any], Any]:
@@ -263,11 +279,6 @@ def _field_validators(cls: type[BaseModel]) -> tuple[dict, dict]:
                 raise Unsupported(f"{cls.__name__}.{name}: more than one {d.info.mode}-validator")
             target[name] = d.func
     return befores, afters
-
-
-def _admits_none(ann: Any) -> bool:
-    return ann is None or ann is type(None) or ann is Any or (
-        typing.get_origin(ann) in (typing.Union, types.UnionType) and type(None) in typing.get_args(ann))
 
 
 def _hashable_scalar(ann: Any) -> bool:

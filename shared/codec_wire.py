@@ -82,7 +82,7 @@ def unpack_ndarray(m: dict, field: str, limits: Limits = DEFAULT_LIMITS) -> np.n
         raise DecodeError(field, f"ndarray larger than {limits.max_array_bytes} bytes", list(shape))
     if len(data) != nbytes:
         raise DecodeError(field, f"ndarray data is {len(data)} bytes, shape {list(shape)} of {dtype_s} needs {nbytes}")
-    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
+    return np.frombuffer(data, dtype=dtype).reshape(shape)  # read-only: a view of the bytes, which nobody else holds
 
 
 def unpack_npgeneric(m: dict, field: str):
@@ -146,17 +146,20 @@ def unpack_plain(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
         raise DecodeError("payload", f"larger than the limit of {limits.max_payload_bytes} bytes", n)
     if n == 0:
         raise DecodeError("payload", "is empty")
-    if limits is DEFAULT_LIMITS and n <= 65536 or n <= limits.max_str_len and n <= limits.max_container_len:
+    if n <= 65536 and (limits is DEFAULT_LIMITS or n <= limits.max_str_len and n <= limits.max_container_len):
         kw = _SMALL_KW  # no string or container can outgrow a payload this small: msgpack's own limit suffices
     else:
-        kw = _KW.get(limits)
+        kw = _KW.get(limits)  # (hashing Limits, as rarely as a payload this large arrives)
         if kw is None:
             kw = _KW[limits] = dict(_SMALL_KW, max_str_len=limits.max_str_len, max_bin_len=limits.max_payload_bytes,
                                     max_array_len=limits.max_container_len, max_map_len=limits.max_container_len)
     try:
-        return msgpack.unpackb(data, **kw)
+        return _unpackb(data, **kw)
     except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError, TypeError) as e:
         raise DecodeError("payload", f"not valid msgpack ({type(e).__name__}: {e})") from None
+
+
+_unpackb = msgpack.unpackb
 
 
 def unpack(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Any:

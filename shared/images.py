@@ -33,22 +33,23 @@ def image_header_shape(data: bytes, fmt: str) -> tuple[int, int, int] | None:
         return None
     if type(data) is not bytes:
         data = bytes(data)
-    for n in _JPEG_HEAD_LENS:  # a camera's frames share their header: seen before, it needs no walk
-        head = _JPEG_HEADS.get(data[:n])
-        if head is not None:
-            return head
-    head, end = _walk_jpeg(data)
-    if head is not None and end <= 4096:
-        if len(_JPEG_HEADS) >= 64:
-            _JPEG_HEADS.clear()
-            _JPEG_HEAD_LENS.clear()
-        _JPEG_HEADS[data[:end]] = head
-        _JPEG_HEAD_LENS[:] = sorted({*_JPEG_HEAD_LENS, end})
-    return head
+    for head, shape, _, _ in _JPEG_HEADS:  # a camera's frames share their header: seen before, it needs no walk
+        if data.startswith(head):
+            return shape
+    shape, end = _walk_jpeg(data)
+    if shape is not None and end <= 4096:
+        h, w, c = shape
+        valid = 0 < h <= MAX_IMAGE_SIDE and 0 < w <= MAX_IMAGE_SIDE and c in (1, 3)
+        if len(_JPEG_HEADS) >= 16:
+            del _JPEG_HEADS[-1]
+        _JPEG_HEADS.insert(0, (data[:end], shape, [h, w, 3] if valid else None, (h, w, 3)))
+    return shape
 
 
-_JPEG_HEADS: dict[bytes, tuple[int, int, int]] = {}  # header bytes up to the frame size -> (h, w, channels)
-_JPEG_HEAD_LENS: list[int] = []  # the lengths of those headers
+# Recent JPEG headers, newest first, searched by prefix (no slice or hash of the data): the bytes up to the end of
+# the frame header (which alone decide the walk), the (h, w, channels) it gives, the [h, w, 3] a declared shape
+# must be for EncodedImage to accept the image (None: none is) and the shape it then has
+_JPEG_HEADS: list[tuple[bytes, tuple[int, int, int], list[int] | None, tuple[int, int, int]]] = []
 
 
 def _walk_jpeg(data: bytes) -> tuple[tuple[int, int, int] | None, int]:
@@ -134,6 +135,31 @@ class EncodedImage:
         if self._pixels is None:
             self._pixels = decode_pixels(self.data, field, self.shape)
         return self._pixels
+
+
+def image_from_wire(m: dict, max_bytes: int = 0) -> EncodedImage | None:
+    """The codec's fast path for a wire image map: what ``EncodedImage(data, fmt, shape)`` makes of it, or None
+    where that fails or the map is not in its plain form (the slow path decides). A JPEG whose header was seen
+    before needs no walk and no second round of checks: the header's bytes already decided its size."""
+    data, shape = m.get(b"data"), m.get(b"shape")
+    if type(data) is bytes and m.get(b"__image__") == "jpeg" and b"__ndarray__" not in m:
+        for head, _, valid, declared in _JPEG_HEADS:
+            if data.startswith(head):
+                if shape == valid and type(shape[0]) is int and type(shape[1]) is int and type(shape[2]) is int:
+                    img = _new(EncodedImage)  # what __init__ makes of it, without checking again
+                    img.data, img.format, img.shape, img._pixels = data, "jpeg", declared, None
+                    return img
+                break
+    fmt = m.get(b"__image__")
+    if b"__ndarray__" in m or type(fmt) is not str or data is None or shape is None:
+        return None  # an ndarray map first, as the slow path revives it; str keys, bytes formats: the slow path
+    try:
+        return EncodedImage(data, fmt, shape)
+    except DecodeError:
+        return None
+
+
+_new = object.__new__
 
 
 class ImageSet(Mapping):

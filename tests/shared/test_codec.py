@@ -117,6 +117,22 @@ def test_decoded_images_stay_compressed_and_pass_through_byte_for_byte():
         out.images["top"] = _smooth()  # read-only mapping
 
 
+def test_decoded_arrays_are_read_only_views_of_the_payload():
+    msg = example_messages()[0]
+    for out in (codec.decode(codec.encode(msg), Observation),  # the fast path
+                codec.validate(codec.unpack(codec.encode(msg)), Observation)):  # and the slow one
+        for a in (out.q, out.dq, out.last_command):
+            base = a.base
+            while isinstance(base, np.ndarray):
+                base = base.base
+            assert not a.flags.writeable and not a.flags.owndata and isinstance(base, bytes)
+        with pytest.raises(ValueError, match="read-only"):
+            out.q[0] = 1.0
+        copy = np.array(out.q)  # a writable copy for whoever needs one
+        copy[0] = 1.0
+        np.testing.assert_array_equal(out.q, msg.q)
+
+
 def test_image_header_must_match_the_declared_shape_and_a_bad_body_fails_on_access():
     obs = example_messages()[0].model_copy(update={"images": {"top": _smooth()}})
     wire = codec.to_wire(obs)

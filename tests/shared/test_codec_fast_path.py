@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from shared import codec
 from shared.codec_fast import Bail, compile_model
 from shared.errors import DecodeError
-from shared.arrays import _all_finite
+from shared.arrays import SUSPECT, _all_finite, _finite
 from shared.images import EncodedImage, ImageSet, _walk_jpeg, encode_pixels, image_header_shape
 from shared.messages import MESSAGE_TYPES, ActionChunk, JointCommand, Message
 from tests.shared.payloads import STRATEGIES, bad_payloads, example_messages, oversize_payload
@@ -146,10 +146,19 @@ EDGES = [  # (case, message, edit of its wire map); each must get the slow path'
      lambda d: d["header"].update(seq={b"__npgeneric__": True, b"data": 3, b"dtype": "<i8"})),
     ("q as float64 (cast)", OBS, lambda d: d.update(q=_nd(np.zeros(24)))),
     ("q with Inf", OBS, lambda d: d.update(q=_nd(np.full(24, np.inf, np.float32)))),
+    ("q with one NaN", OBS, lambda d: d.update(q=_nd(np.r_[np.zeros(23), np.nan].astype(np.float32)))),
+    ("q with huge finite values", OBS, lambda d: d.update(q=_nd(np.full(24, -3.4e38, np.float32)))),
+    ("q with a float dim", OBS, lambda d: d.update(q=_nd(np.zeros(24, np.float32), {b"shape": [24.0]}))),
+    ("q of 23 values", OBS, lambda d: d.update(q=_nd(np.zeros(23, np.float32)))),
+    ("q without the marker", OBS, lambda d: d["q"].pop(b"__ndarray__")),
     ("image map that is also an ndarray map", OBS,
      lambda d: d["images"]["top"].update(_nd(np.zeros((24, 32, 3), np.uint8)))),
     ("image format as bytes", OBS, lambda d: d["images"]["top"].update({b"__image__": b"jpeg"})),
     ("image shape as floats", OBS, lambda d: d["images"]["top"].update({b"shape": [24.0, 32, 3]})),
+    ("image channels as a float", OBS, lambda d: d["images"]["top"].update({b"shape": [24, 32, 3.0]})),
+    ("image shape as a tuple-like map", OBS, lambda d: d["images"]["top"].update({b"shape": {"0": 24}})),
+    ("image data as str", OBS, lambda d: d["images"]["top"].update({b"data": "jpeg"})),
+    ("image format png for jpeg bytes", OBS, lambda d: d["images"]["top"].update({b"__image__": "png"})),
     ("image height off by one", OBS, lambda d: d["images"]["top"].update({b"shape": [25, 32, 3]})),
     ("camera id with a slash", OBS, lambda d: d["images"].update({"a/b": d["images"].pop("top")})),
     ("nine cameras", OBS, lambda d: d["images"].update({f"c{i}": d["images"]["top"] for i in range(9)})),
@@ -247,6 +256,29 @@ def test_jpeg_header_memo_gives_what_the_walk_gives():
     other = encode_pixels(np.zeros((20, 30, 3), np.uint8), "jpeg")
     assert image_header_shape(other, "jpeg") == (20, 30, 3)
     assert image_header_shape(bytearray(other), "jpeg") == (20, 30, 3)
+
+
+@pytest.mark.parametrize("dtype", ["<f2", "<f4", "<f8"])
+def test_finiteness_by_exponent_bytes_matches_isfinite(dtype):
+    """The byte scan flags every non-finite value (and a few huge finite ones, which are then tested exactly)."""
+    n = np.dtype(dtype).itemsize
+    every = np.arange(1 << 16, dtype=np.uint16).view(np.float16) if n == 2 else None
+    if every is not None:  # all float16 values: flagged whenever not finite
+        flagged = np.frombuffer(SUSPECT[2], np.uint8)[every.view(np.uint8)[1::2]] == 1
+        assert (flagged == ~np.isfinite(every)).all()  # float16: its whole exponent is in the last byte
+    rng = np.random.default_rng(1)
+    info = np.finfo(dtype)
+    for size in (1, 3, 24, 128, 129, 1200):
+        a = rng.uniform(-1e3, 1e3, size).astype(dtype)
+        assert _finite(a.tobytes(), a)
+        for big in (info.max, -info.max, info.max / 2):
+            b = a.copy()
+            b[size // 2] = big
+            assert _finite(b.tobytes(), b)
+        for bad in (np.nan, np.inf, -np.inf, -np.nan):
+            b = a.copy()
+            b[size - 1] = bad
+            assert not _finite(b.tobytes(), b), (size, bad)
 
 
 @pytest.mark.parametrize("dtype", ["<f2", "<f4", "<f8"])
