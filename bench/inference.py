@@ -15,15 +15,18 @@ Overhead = p50(transport) / p50(direct) - 1 (target <= 10 %); chunk latency targ
 For HTTP also a paired figure, free of model-time noise: per call, round trip minus the model time the server
 reports for that same call (header x-infer-ms), as a fraction of p50(direct).
 
-Websocket overhead (openpi protocol), free of model time: ``bench/openpi_servers.py`` runs our app
-(``create_app`` + ``serve_http``, as ``python -m services.inference`` serves it) and a bare reference server
-(``websockets`` + openpi_client's ``msgpack_numpy``: unpack -> infer -> pack), each in its own process with a
-zero-model policy (a fixed 50x24 chunk). The unmodified ``openpi_client`` ``WebsocketClientPolicy`` sends the same
-observation (state + three 240x320 cameras, raw arrays or ``shared.codec`` JPEG image maps) to each, interleaved;
-overhead per call = round trip - the model time the server reports (``server_timing.infer_ms``); medians. A second
-bare server gives the noise floor (bare vs bare). Target: ours <= 1.0x bare, raw and JPEG.
+Websocket overhead (openpi protocol), free of model time: ``bench/openpi_servers.py`` runs our server (what
+``python -m services.inference`` serves: the openpi websocket on its own port, and uvicorn with the ``/ws`` route)
+and a bare reference server (``websockets`` + openpi_client's ``msgpack_numpy``: unpack -> infer -> pack), each in
+its own process with a zero-model policy (a fixed 50x24 chunk). The unmodified ``openpi_client``
+``WebsocketClientPolicy`` sends the same observation (state + three 240x320 cameras, raw arrays or ``shared.codec``
+JPEG image maps) to each: our dedicated port, our uvicorn route (the previous way, its own process), the bare
+server and a second bare server (the noise floor), one call each in turn, the order reversed every other round;
+all raw rounds, then all JPEG rounds (a robot streams one format). Overhead per call = round trip - the model time
+the server reports (``server_timing.infer_ms``); p50 per run, median and range over the runs. Target: ours <= 1.0x
+bare, raw and JPEG.
 
-    .venv/bin/python bench/inference.py [--n 100] [--ws-n 300]
+    .venv/bin/python bench/inference.py [--n 100] [--ws-n 200] [--ws-runs 3] [--ws-only]
 Last line: one JSON object of the figures.
 """
 
@@ -76,39 +79,53 @@ def ready(proc: subprocess.Popen) -> list[str]:
 WS_CLIENTS = ("ours", "ours_http_route", "bare", "bare2")
 
 
-def ws_run(frames: dict, jpeg: dict, q: np.ndarray, n: int, warmup: int) -> dict[tuple[str, str], float]:
-    """One run on fresh server processes: p50 websocket overhead (ms) per (client, format), calls interleaved."""
+def ws_servers() -> tuple[dict[str, subprocess.Popen], dict[str, WebsocketClientPolicy]]:
+    """One server process per client (so no client's cleanup lands on another's call), all started together."""
     script = str(REPO / "bench" / "openpi_servers.py")
-    procs = {k: start([script, k.rstrip("2")]) for k in ("ours", "bare", "bare2")}  # together: imports overlap
+    procs = {k: start([script, "ours" if k.startswith("ours") else "bare"]) for k in WS_CLIENTS}
     try:
         urls = {k: ready(p) for k, p in procs.items()}
-        http_url, ws_url = urls["ours"]
-        clients = {"ours": WebsocketClientPolicy(ws_url),  # the dedicated port (services.inference.ws_server)
-                   "ours_http_route": WebsocketClientPolicy(http_url.replace("http", "ws", 1) + "/ws"),  # uvicorn
-                   "bare": WebsocketClientPolicy(urls["bare"][0]), "bare2": WebsocketClientPolicy(urls["bare2"][0])}
-        calls = [(k, fmt) for k in WS_CLIENTS for fmt in ("raw", "jpeg")]
-        over: dict[tuple[str, str], list[float]] = {c: [] for c in calls}
-        for i in range(warmup + n):
-            for k, fmt in calls if i % 2 == 0 else reversed(calls):
-                obs = {"state": q, "images": frames if fmt == "raw" else jpeg, "prompt": "put the cup on the plate",
-                       "robot_id": "bench", "step": i, "seq": i}
-                t0 = time.perf_counter()
-                out = clients[k].infer(obs)
-                dt = time.perf_counter() - t0
-                if i >= warmup:
-                    over[(k, fmt)].append(dt - out["server_timing"]["infer_ms"] / 1e3)
-    finally:
-        for p in procs.values():
-            p.terminate()
-            p.wait(10)
-    return {c: pct(xs, 50) for c, xs in over.items()}
+    except Exception:
+        stop_all(procs)
+        raise
+    urls["ours_http_route"] = [urls["ours_http_route"][0].replace("http", "ws", 1) + "/ws"]  # uvicorn's route
+    return procs, {k: WebsocketClientPolicy(u[-1]) for k, u in urls.items()}  # ours: the dedicated port
 
 
-def ws_overhead(frames: dict, q: np.ndarray, n: int, runs: int, warmup: int = 30) -> dict:
+def stop_all(procs: dict[str, subprocess.Popen]) -> None:
+    for p in procs.values():
+        p.terminate()
+    for p in procs.values():
+        p.wait(10)
+
+
+def ws_run(clients: dict, images: dict, q: np.ndarray, n: int, warmup: int) -> dict[str, float]:
+    """One run: ``n`` rounds of one call per client (order reversed every other round); p50 overhead (ms) each."""
+    over: dict[str, list[float]] = {k: [] for k in clients}
+    names = list(clients)
+    for i in range(warmup + n):
+        for k in names if i % 2 == 0 else reversed(names):
+            obs = {"state": q, "images": images, "prompt": "put the cup on the plate", "robot_id": "bench",
+                   "step": i, "seq": i}
+            t0 = time.perf_counter()
+            out = clients[k].infer(obs)
+            dt = time.perf_counter() - t0
+            if i >= warmup:
+                over[k].append(dt - out["server_timing"]["infer_ms"] / 1e3)
+    return {k: pct(xs, 50) for k, xs in over.items()}
+
+
+def ws_overhead(frames: dict, q: np.ndarray, n: int, runs: int, warmup: int = 20) -> dict:
     """Per-call websocket overhead (round trip - server-reported model time) of our server vs the bare one: p50 of
-    each run, then the median and range over ``runs`` runs (fresh processes each)."""
+    each run, then the median and range over ``runs`` runs; a run is raw images, then JPEG (a robot streams one
+    format), each server called in turn."""
     jpeg = {c: codec.encode_image(f, "jpeg") for c, f in frames.items()}  # shared.codec's image map
-    per_run = [ws_run(frames, jpeg, q, n, warmup) for _ in range(runs)]
+    procs, clients = ws_servers()
+    try:
+        per_run = [{(k, fmt): v for fmt, images in (("raw", frames), ("jpeg", jpeg))
+                    for k, v in ws_run(clients, images, q, n, warmup).items()} for _ in range(runs)]
+    finally:
+        stop_all(procs)
     out: dict = {"ws_runs": runs, "ws_calls_per_run": n}
 
     def put(key: str, xs: list[float]) -> tuple[float, float, float]:
@@ -167,8 +184,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=100, help="measured rounds (one call of each kind per round)")
     ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--ws-n", type=int, default=150, help="websocket rounds per run (one call per client and format)")
-    ap.add_argument("--ws-runs", type=int, default=3, help="websocket runs, each on fresh server processes")
+    ap.add_argument("--ws-n", type=int, default=200, help="websocket rounds per run and format (one call per client)")
+    ap.add_argument("--ws-runs", type=int, default=3, help="websocket runs (the same server processes)")
     ap.add_argument("--ws-only", action="store_true", help="only the websocket comparison")
     args = ap.parse_args()
     torch.set_num_threads(1)

@@ -164,12 +164,12 @@ async def openpi_ws(ws: WebSocket, host: Annotated[PolicyHost, Depends(_ws_host)
         if frame is None:
             frame = msg.get("text") or ""
         if session.inline(len(frame)):
-            reply, chunk, obs = session.answer(frame)
+            reply, chunk, held = session.answer(frame)
         else:
-            reply, chunk, obs = await to_thread.run_sync(session.answer, frame)
+            reply, chunk, held = await to_thread.run_sync(session.answer, frame)
         await (ws.send_bytes(reply) if chunk is not None else ws.send_text(reply))
         session.sent(chunk, t0)
-        del msg, frame, obs  # free the frame's buffers while the client reads the reply, not after its next frame
+        del msg, frame, held  # free the frame's buffers while the client reads the reply, not after its next frame
 
 
 def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root: Path | None = None,

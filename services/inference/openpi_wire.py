@@ -81,18 +81,24 @@ def decode_msgpack(data: bytes, source: str = "openpi") -> Observation:
     The codec's compiled check (``codec.fast_path``) runs on the raw map first; anything it does not vouch for
     (an error, a float64 state, an image as file bytes, ...) is parsed again and takes the pydantic path, whose
     error names the field. Both accept and reject the same payloads."""
+    return decode_held(data, source)[0]
+
+
+def decode_held(data: bytes, source: str = "openpi") -> tuple[Observation, Any]:
+    """``decode_msgpack``, and the unpacked map: a server holds it until its reply is sent, so that freeing the
+    frame's buffers (the raw images' bytes, ~0.7 MB) is not on the client's wait."""
     raw = codec.unpack_plain(data)
     full = type(raw) is dict and "header" in raw
     if _FAST is not None and type(raw) is dict:
         try:
             if full:
-                return _FAST(raw)
+                return _FAST(raw), raw
             check_keys(raw)
-            return _FAST(_as_observation(raw, source, raw["images"], _ZEROS_WIRE))
+            return _FAST(_as_observation(raw, source, raw["images"], _ZEROS_WIRE)), raw
         except Bail:
             pass
     d = codec.unpack(data)
-    return codec.validate(d, Observation) if full else observation_from_dict(d, source)
+    return (codec.validate(d, Observation) if full else observation_from_dict(d, source)), raw
 
 
 def check_keys(d: Any) -> None:
@@ -202,9 +208,9 @@ class OpenpiSession:
         """Whether a frame of ``nbytes`` is answered on the caller's event loop (a quick policy, a small frame)."""
         return nbytes <= INLINE_MAX_BYTES and self.host.quick
 
-    def answer(self, frame: bytes | str) -> tuple[bytes | str, ActionChunk | None, Observation | None]:
-        """(reply, chunk, observation): the msgpack reply, or the error text (chunk None). The observation comes
-        back so the caller frees its buffers after sending the reply, off the client's wait."""
+    def answer(self, frame: bytes | str) -> tuple[bytes | str, ActionChunk | None, Any]:
+        """(reply, chunk, held): the msgpack reply, or the error text (chunk None); ``held`` (the observation and
+        its unpacked map) comes back so the caller frees the frame's buffers after sending, off the client's wait."""
         host = self.host
         if type(frame) is not bytes:
             if type(frame) is str:
@@ -212,18 +218,18 @@ class OpenpiSession:
                 return NOT_BINARY, None, None
             frame = bytes(frame)
         try:
-            obs = decode_msgpack(frame)
+            held = obs, _ = decode_held(frame)
         except DecodeError as e:
             host.bad_input(self.transport)
             return f"bad observation: {e}", None, None
         try:
             chunk, self._infer_s = host.act(obs, self.transport, record=False)
         except DecodeError as e:  # the policy's own check (missing camera, wrong size): counted by host.act
-            return f"bad observation: {e}", None, obs
+            return f"bad observation: {e}", None, held
         except Exception as e:
             log.exception("openpi inference failed")
-            return f"inference failed: {type(e).__name__}: {e}", None, obs
-        return codec.packb(response_dict(chunk, self._infer_s, self.prev_total_s)), chunk, obs
+            return f"inference failed: {type(e).__name__}: {e}", None, held
+        return codec.packb(response_dict(chunk, self._infer_s, self.prev_total_s)), chunk, held
 
     def sent(self, chunk: ActionChunk | None, t0: float) -> None:
         """The reply to the frame that arrived at ``t0`` (perf_counter) is sent: record the outcome and times."""

@@ -136,9 +136,9 @@ class _Connection(asyncio.BufferedProtocol):
         while self.frames and not self.busy and not self.write_paused and self.ws.state is State.OPEN:
             t0, frame = self.frames.popleft()
             if session.inline(len(frame)):
-                reply, chunk, obs = session.answer(frame)
+                reply, chunk, held = session.answer(frame)
                 self._reply(reply, chunk, t0)
-                del obs  # after the reply is written
+                del held, frame  # the frame's buffers are freed after the reply is written
             else:
                 self.busy = True
                 work = asyncio.get_running_loop().run_in_executor(None, session.answer, frame)
