@@ -26,7 +26,7 @@ all raw rounds, then all JPEG rounds (a robot streams one format). Overhead per 
 the server reports (``server_timing.infer_ms``); p50 per run, median and range over the runs. Target: ours <= 1.0x
 bare, raw and JPEG.
 
-    .venv/bin/python bench/inference.py [--n 100] [--ws-n 200] [--ws-runs 3] [--ws-only]
+    .venv/bin/python bench/inference.py [--n 100] [--ws-n 150] [--ws-runs 5] [--ws-only]
 Last line: one JSON object of the figures.
 """
 
@@ -184,8 +184,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=100, help="measured rounds (one call of each kind per round)")
     ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--ws-n", type=int, default=200, help="websocket rounds per run and format (one call per client)")
-    ap.add_argument("--ws-runs", type=int, default=3, help="websocket runs (the same server processes)")
+    ap.add_argument("--ws-n", type=int, default=150, help="websocket rounds per run and format (one call per client)")
+    ap.add_argument("--ws-runs", type=int, default=5, help="websocket runs (the same server processes)")
     ap.add_argument("--ws-only", action="store_true", help="only the websocket comparison")
     args = ap.parse_args()
     torch.set_num_threads(1)

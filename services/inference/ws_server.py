@@ -1,5 +1,5 @@
 """The openpi-client websocket protocol on its own port: ``websockets``' Sans-I/O server protocol (the handshake,
-framing, masking, size limit, ping/pong and the close handshake are the library's) driven by a small asyncio
+framing, masking, size limit, answering pings and the close handshake are the library's) driven by a small asyncio
 protocol, each frame answered by ``openpi_wire.OpenpiSession`` -- the same session the uvicorn routes ``/`` and
 ``/ws`` run, so the two ports answer alike.
 
@@ -7,7 +7,8 @@ protocol, each frame answered by ``openpi_wire.OpenpiSession`` -- the same sessi
         print(ws.url)                                                  # ws://127.0.0.1:8001
 
 Why its own port: per frame, uvicorn + Starlette's ASGI websocket (message dicts, receive/send coroutines through
-the ASGI queue) costs more than the whole bare openpi server's handling. Why not ``websockets.asyncio.serve``
+the ASGI queue) costs more than the bare openpi server's whole handling (``bench/inference.py``: the route's
+overhead is 1.2-1.4x the bare server's with JPEG frames). Why not ``websockets.asyncio.serve``
 (what openpi's ``WebsocketPolicyServer`` runs): a frame there wakes the handler's task through the message
 assembler, and the reply goes out through an async send; here a frame of a quick policy (``PolicyHost.quick``,
 a scripted expert or a cached chunk) is decoded, answered and written inside the read callback, with no task, no
@@ -16,13 +17,15 @@ until its answer is sent, so frames never queue up behind it. Reads go straight 
 (``BufferedProtocol``): no fresh bytes object per read of a large frame.
 
 A handshake without the API key (when one is set) is refused with HTTP 403 and a body naming the header; a path
-other than ``/`` or ``/ws`` with 404.
+other than ``/`` or ``/ws`` with 404. As uvicorn's websocket does, a connection is pinged every 20 s and closed
+(1011) when a ping goes unanswered until the next; one that sends no handshake within 10 s is closed.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import struct
 import threading
 import time
 from collections import deque
@@ -44,6 +47,8 @@ log = logging.getLogger("ew2d.inference.ws")
 PATHS = ("/", "/ws")
 MAX_MESSAGE_BYTES = 64 << 20  # as uvicorn's ws_max_size on the HTTP port; a larger frame closes with 1009
 READ_BUFFER_BYTES = 1 << 20
+OPEN_TIMEOUT_S = 10.0  # a connection must complete its handshake within this
+PING_INTERVAL_S = 20.0  # keepalive: a ping this often, the connection closed (1011) if the last one got no pong
 REFUSED = "authorization: missing or wrong API key (send 'Authorization: Api-Key <key>' or 'Bearer <key>')\n"
 
 
@@ -63,11 +68,14 @@ class _Connection(asyncio.BufferedProtocol):
         self.busy = False  # a frame is on a worker thread
         self.write_paused = False
         self.reading = True
+        self.ping: bytes | None = None  # the keepalive ping not answered yet
+        self.timer: asyncio.TimerHandle | None = None
 
     # -------------------------------------------------------------------------------- asyncio callbacks
     def connection_made(self, transport: asyncio.Transport) -> None:
         self.transport = transport
         self.server.connections.add(self)
+        self.timer = asyncio.get_running_loop().call_later(self.server.open_timeout_s, self._keepalive)
 
     def get_buffer(self, sizehint: int) -> memoryview:
         return self.buf
@@ -83,6 +91,7 @@ class _Connection(asyncio.BufferedProtocol):
     def connection_lost(self, exc: Exception | None) -> None:
         self.ws.receive_eof()  # idempotent: the protocol's state becomes CLOSED
         self.frames.clear()
+        self.timer.cancel()
         self.server.connections.discard(self)
 
     def pause_writing(self) -> None:  # the client does not read its replies: stop reading its frames
@@ -110,8 +119,25 @@ class _Connection(asyncio.BufferedProtocol):
                 if event.fin:
                     self.frames.append((time.perf_counter(), "" if self.text else b"".join(self.parts)))
                     self.parts = []
-            # PING, PONG, CLOSE: the protocol has queued its answer (pong, close reply); flushed below
+            elif op is Opcode.PONG and event.data == self.ping:
+                self.ping = None
+            # PING, CLOSE: the protocol has queued its answer (pong, close reply); flushed below
         self._answer_queued()
+
+    def _keepalive(self) -> None:
+        """No handshake within the open timeout, or no pong to the last ping: close. Else ping again."""
+        ws = self.ws
+        if ws.state is not State.OPEN or self.ping is not None:
+            if ws.state is State.OPEN:
+                ws.fail(CloseCode.INTERNAL_ERROR, "keepalive ping timeout")
+            self._flush()
+            self.transport.close()
+            return
+        self.server.pings_sent += 1
+        self.ping = struct.pack("!Q", self.server.pings_sent)
+        ws.send_ping(self.ping)
+        self._flush()
+        self.timer = asyncio.get_running_loop().call_later(self.server.ping_interval_s, self._keepalive)
 
     def _handshake(self, request: Request) -> None:
         ws, path = self.ws, request.path.partition("?")[0]
@@ -128,6 +154,8 @@ class _Connection(asyncio.BufferedProtocol):
         ws.send_response(response)  # the library logs it ("connection open", "HTTP response sent (403 ...)")
         if response.status_code == 101:
             ws.send_binary(self.session.hello())
+            self.timer.cancel()
+            self.timer = asyncio.get_running_loop().call_later(self.server.ping_interval_s, self._keepalive)
 
     def _answer_queued(self) -> None:
         """Answer the frames received so far, in order: a quick one here and now, a slow one on a worker thread
@@ -193,8 +221,11 @@ class OpenpiServer:
     """The openpi protocol over ``host`` on (``bind``, ``port``; 0 = any free port), served from its own thread and
     event loop once entered; ``url`` says where. Leaving closes every connection (1001) and the socket."""
 
-    def __init__(self, host: PolicyHost, bind: str = "127.0.0.1", port: int = 8001, *, api_key: str | None = None):
+    def __init__(self, host: PolicyHost, bind: str = "127.0.0.1", port: int = 8001, *, api_key: str | None = None,
+                 open_timeout_s: float = OPEN_TIMEOUT_S, ping_interval_s: float = PING_INTERVAL_S):
         self.host, self.api_key = host, api_key
+        self.open_timeout_s, self.ping_interval_s = open_timeout_s, ping_interval_s
+        self.pings_sent = 0
         self.sock = bind_socket(bind, port)  # before READY: a client that read it can connect at once
         self.url = f"ws://{bind}:{self.sock.getsockname()[1]}"
         self.connections: set[_Connection] = set()

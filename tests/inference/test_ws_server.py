@@ -5,6 +5,8 @@ and the same answers as the uvicorn route."""
 
 from __future__ import annotations
 
+import socket
+
 import numpy as np
 import pytest
 import websockets.sync.client
@@ -21,6 +23,8 @@ from tests.conftest import eventually
 from tests.inference.helpers import CAMS, ScriptedExpert, StepClock, ThreadRecorder, make_obs, openpi_dict
 
 KEY = "s3cret"
+HANDSHAKE = (b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+             b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
 
 
 @pytest.fixture(scope="module")
@@ -130,13 +134,31 @@ def test_same_reply_as_the_uvicorn_route():
 
 
 def test_leaving_closes_connections_going_away():
-    with OpenpiServer(PolicyHost(ScriptedExpert()), "127.0.0.1", 0) as server:
-        ws = connect(server.url, None)
+    with OpenpiServer(PolicyHost(ScriptedExpert()), "127.0.0.1", 0) as server, connect(server.url, None) as ws:
         ws.recv()
-    with pytest.raises(ConnectionClosed) as closed:
-        ws.recv(timeout=5)
+        server.close()  # what leaving the with block does
+        with pytest.raises(ConnectionClosed) as closed:
+            ws.recv(timeout=5)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1001
-    ws.close()
+
+
+def test_keepalive_pings_close_silent_peers_and_keep_live_clients():
+    host = PolicyHost(ScriptedExpert())
+    with OpenpiServer(host, "127.0.0.1", 0, open_timeout_s=0.2, ping_interval_s=0.1) as server:
+        port = int(server.url.rsplit(":", 1)[1])
+        with socket.create_connection(("127.0.0.1", port)) as silent:  # never sends its handshake
+            silent.settimeout(5)
+            assert silent.recv(100) == b""  # closed by the server
+        client = WebsocketClientPolicy(server.url)  # its library answers pings on its own
+        eventually(lambda: server.pings_sent >= 5, 5, "five keepalive pings")
+        assert client.infer(openpi_dict(make_obs(seq=3)))["obs_seq"] == 3  # still connected
+        with socket.create_connection(("127.0.0.1", port)) as deaf:  # a handshake, then it never answers a ping
+            deaf.sendall(HANDSHAKE)
+            deaf.settimeout(5)
+            got = b""
+            while chunk := deaf.recv(1 << 16):  # the 101, the metadata, a ping, then the close
+                got += chunk
+            assert got.startswith(b"HTTP/1.1 101") and b"keepalive ping timeout" in got
 
 
 def test_a_busy_port_names_the_address():
