@@ -105,14 +105,14 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
 
         return vector
     if shape and shape[0] is None and None not in shape[1:]:
-        rest, row_bytes = list(shape[1:]), math.prod(shape[1:]) * itemsize
+        rest, row_bytes, ndim = list(shape[1:]), math.prod(shape[1:]) * itemsize, len(shape)
         zeros: dict[int, np.ndarray] = {}  # by length, for the dot product: a chunk's length seldom changes
 
         def first_free(m: dict, max_bytes: int) -> np.ndarray | None:
             data, dims = m.get(b"data"), m.get(b"shape")
-            if (type(data) is not bytes or m.get(b"dtype") != wire_dtype or type(dims) is not list or not dims
-                    or type(h := dims[0]) is not int or not lo <= h <= hi or dims[1:] != rest or not _ints(dims)
-                    or len(data) != h * row_bytes or len(data) > max_bytes):
+            if (type(data) is not bytes or m.get(b"dtype") != wire_dtype or type(dims) is not list
+                    or len(dims) != ndim or type(h := dims[0]) is not int or not lo <= h <= hi
+                    or len(data) != h * row_bytes or len(data) > max_bytes or dims[1:] != rest or not _ints(dims)):
                 return None
             flat = frombuffer(data, dtype)
             if finite:
@@ -133,7 +133,8 @@ def _wire_reader(spec: ArraySpec) -> Callable[[dict, int], np.ndarray | None]:
 
     def any_shape(m: dict, max_bytes: int) -> np.ndarray | None:
         data, dims = m.get(b"data"), m.get(b"shape")
-        if m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list or len(dims) != len(shape):
+        if (m.get(b"dtype") != wire_dtype or type(data) is not bytes or type(dims) is not list
+                or len(dims) != len(shape)):
             return None
         for got, want in zip(dims, shape):
             if type(got) is not int or (got != want if want is not None else not lo <= got <= hi):
@@ -165,8 +166,9 @@ def _finite(data: bytes, flat: np.ndarray) -> bool:
 
 
 def _ints(dims: list) -> bool:
-    if len(dims) == 1:
-        return type(dims[0]) is int
+    """Whether the dimensions after the first (checked already) are ints (equal to ints, they may be floats)."""
+    if len(dims) == 2:
+        return type(dims[1]) is int
     return all(type(n) is int for n in dims)
 
 

@@ -3,17 +3,17 @@
 Wire format: a msgpack map of the message's fields (``header.schema`` = {name, version}). numpy arrays travel as
 ``{"__ndarray__": true, "data": <bytes>, "dtype": "<f4", "shape": [..]}`` -- openpi-client's convention (marker keys
 as msgpack bin, as openpi packs them, so no str key of a user's dict can be mistaken for one), so openpi peers
-interoperate (its ``__npgeneric__`` scalars are read too). Images (the fields in
-``Message.IMAGE_FIELDS``) are JPEG-encoded by default as ``{b"__image__": "jpeg", b"data": <bytes>, b"shape": [h, w, 3]}``;
-``image_format="raw"`` sends them as plain ndarrays.
+interoperate (its ``__npgeneric__`` scalars are read too). Images (the fields in ``Message.IMAGE_FIELDS``) are
+JPEG-encoded by default as ``{b"__image__": "jpeg", b"data": <bytes>, b"shape": [h, w, 3]}``; ``image_format="raw"``
+sends them as plain ndarrays.
 
 ``decode`` validates, in order: size, msgpack framing, structure, schema name and version, ndarray dtype / shape /
 byte length, image headers, then the pydantic schema (shapes, finiteness, ranges). Every failure raises
 ``DecodeError`` whose message names the field and the bad value. Decoded arrays are read-only views of the bytes
-they arrived in (no copy; ``np.array(a)`` for a writable one); images keep their compressed bytes. The wire level is ``shared.codec_wire``; a
-message of a known schema first takes the fast path of ``shared.codec_fast`` (the same checks, compiled from the
-models, without pydantic's per-field overhead), and anything it does not vouch for takes the slow one
-(``validate(unpack(data))``), so both accept and reject exactly the same payloads.
+they arrived in (no copy; ``np.array(a)`` gives a writable one); images keep their compressed bytes. The wire level
+is ``shared.codec_wire``; a message of a known schema first takes the fast path of ``shared.codec_fast`` (the same
+checks, compiled from the models, without pydantic's per-field overhead), and anything it does not vouch for takes
+the slow one (``validate(unpack(data))``), so both accept and reject exactly the same payloads.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from pydantic import BaseModel, ValidationError
 
 from shared.codec_fast import Bail, compile_model
 from shared.codec_wire import (
-    ALLOWED_DTYPES, DEFAULT_LIMITS, MAX_NDIM, Limits, decode_image, pack_ndarray, revive, unpack, unpack_ndarray,
-    unpack_npgeneric, unpack_plain,
+    ALLOWED_DTYPES, DEFAULT_LIMITS, MAX_NDIM, WIRE_DTYPES, Limits, decode_image, pack_ndarray, revive, unpack,
+    unpack_ndarray, unpack_npgeneric, unpack_plain,
 )
 from shared.errors import DecodeError
 from shared.images import EncodedImage, ImageSet, encode_pixels
@@ -68,11 +68,14 @@ def encode_image(img: np.ndarray | EncodedImage, image_format: str = "jpeg", jpe
 def _dump(model: BaseModel, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:
     """A model's fields as a dict under their wire names, arrays as ndarray maps and image fields encoded (what
     model_dump(by_alias=True) gives, without its cost): by one generated function per model class."""
-    cls = type(model)
+    return _dumper_of(type(model))(model, image_format, jpeg_quality)
+
+
+def _dumper_of(cls: type[BaseModel]):
     dump = _DUMPERS.get(cls)
     if dump is None:
         dump = _DUMPERS[cls] = _dumper(cls)
-    return dump(model, image_format, jpeg_quality)
+    return dump
 
 
 _DUMPERS: dict[type, Any] = {}
@@ -80,25 +83,27 @@ _SCALARS = (int, float, str, bool, type(None))
 
 
 def _dumper(cls: type[BaseModel]):
-    """``dump(model, image_format, jpeg_quality) -> dict`` for ``cls``: one dict display of its fields."""
-    ns: dict[str, Any] = {"ndarray": np.ndarray, "nd": pack_ndarray, "value": _wire_value, "images": _wire_images}
+    """``dump(model, image_format, jpeg_quality) -> dict`` for ``cls``: one dict display of its fields (an array of
+    a wire dtype as its ndarray map in place, a nested model by its own dumper)."""
+    ns: dict[str, Any] = {"ndarray": np.ndarray, "wire_dtype": WIRE_DTYPES.get, "value": _wire_value,
+                          "images": _wire_images}
     items = []
     for i, (name, f) in enumerate(cls.model_fields.items()):
         key, ann, x = f.serialization_alias or f.alias or name, f.annotation, f"d[{name!r}]"
         if name in getattr(cls, "IMAGE_FIELDS", ()):
             expr = f"images({x}, fmt, quality)"
-        elif ann is np.ndarray:
-            expr = f"nd(x) if type(x := {x}) is ndarray else value(x, fmt, quality)"
-        elif isinstance(ann, type) and issubclass(ann, BaseModel):
-            ns[f"cls_{i}"] = ann
-            expr = f"dump(x, fmt, quality) if type(x := {x}) is cls_{i} else value(x, fmt, quality)"
+        elif ann is np.ndarray:  # tobytes() is C order whatever the layout; any other dtype: pack_ndarray
+            expr = (f"{{b'__ndarray__': True, b'data': x.tobytes(), b'dtype': w, b'shape': list(x.shape)}} if "
+                    f"type(x := {x}) is ndarray and (w := wire_dtype(x.dtype)) is not None else value(x, fmt, quality)")
+        elif isinstance(ann, type) and issubclass(ann, BaseModel) and ann is not cls:
+            ns[f"cls_{i}"], ns[f"dump_{i}"] = ann, _dumper_of(ann)
+            expr = f"dump_{i}(x, fmt, quality) if type(x := {x}) is cls_{i} else value(x, fmt, quality)"
         elif _plain(ann):
             expr = x  # ints, floats, strs, literals, and dicts of them travel as they are
         else:
             expr = f"value({x}, fmt, quality)"
         items.append(f"        {key!r}: {expr},")
     text = "def dump_model(m, fmt, quality):\n    d = m.__dict__\n    return {\n" + "\n".join(items) + "\n    }\n"
-    ns["dump"] = _dump
     exec(compile(text, f"<dump of {cls.__name__}>", "exec"), ns)  # noqa: S102 (our own source)
     return ns["dump_model"]
 
@@ -127,13 +132,9 @@ def _wire_value(v: Any, image_format: str, jpeg_quality: int) -> Any:
 
 def _wire_images(images: Any, image_format: str, jpeg_quality: int) -> dict:
     items = images._items if isinstance(images, ImageSet) else images
-    out = {}
-    for k, img in items.items():
-        if type(img) is EncodedImage and img.format == image_format:  # as received: the same bytes
-            out[k] = {b"__image__": img.format, b"data": img.data, b"shape": list(img.shape)}
-        else:
-            out[k] = encode_image(img, image_format, jpeg_quality)
-    return out
+    return {k: {b"__image__": img.format, b"data": img.data, b"shape": list(img.shape)}  # as received: the same bytes
+            if type(img) is EncodedImage and img.format == image_format
+            else encode_image(img, image_format, jpeg_quality) for k, img in items.items()}
 
 
 def to_wire(msg: Message, image_format: str = "jpeg", jpeg_quality: int = 90) -> dict:

@@ -39,7 +39,7 @@ DEFAULT_LIMITS = Limits()
 
 
 def pack_ndarray(a: np.ndarray) -> dict:
-    wire_dtype = _WIRE_DTYPES.get(a.dtype)
+    wire_dtype = WIRE_DTYPES.get(a.dtype)
     if wire_dtype is None:
         if a.dtype.kind not in "biuf":
             raise TypeError(f"unsupported dtype {a.dtype} (only bool/int/uint/float arrays travel)")
@@ -49,7 +49,7 @@ def pack_ndarray(a: np.ndarray) -> dict:
     return {b"__ndarray__": True, b"data": a.tobytes(), b"dtype": wire_dtype, b"shape": list(a.shape)}
 
 
-_WIRE_DTYPES = {np.dtype(s): s for s in ALLOWED_DTYPES if s[0] in "<|"}
+WIRE_DTYPES = {np.dtype(s): s for s in ALLOWED_DTYPES if s[0] in "<|"}  # dtype -> its name on the wire
 
 
 def _key(m: dict, name: str, bname: bytes):
