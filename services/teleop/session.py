@@ -32,12 +32,12 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterable, NamedTuple
 
 import numpy as np
 
-from services.teleop.hygiene import InputHygiene
+from services.teleop.hygiene import Decision, InputHygiene
 from services.teleop.packet import OperatorPacket
 from services.teleop.retarget import Retargeter
 from shared import action_layout as al
@@ -56,6 +56,9 @@ class SessionConfig:
     reply_timeout_s: float = 1.0  # a request unanswered this long is given up (counted)
     anchor_timeout_s: float = 0.5  # no teleop-mode observation this long after engaged: anchor at the latest one
     button_threshold: float = 0.5  # a button value at or above this is pressed
+    dt: float = al.CONTROL_DT  # the robot's control period
+    rate_scale: float = 0.99  # engaged commands move at most rate_scale * MAX_RATE * dt per tick (the robot's
+    # safety layer allows 1.0: a margin for the float32 of the message, so its limiter never has to act)
 
 
 class Output(NamedTuple):
@@ -83,6 +86,7 @@ class TakeoverSession:
         self.robot_command: np.ndarray | None = None  # the robot's latest executed command
         self.robot_mode = ""
         self.preview: np.ndarray | None = None
+        self.decision: Decision | None = None  # the hygiene's, this tick
         self._obs_count = 0
         self._mode = ""  # robot_mode as of this tick
         self._since = 0.0  # when the current phase began
@@ -91,6 +95,8 @@ class TakeoverSession:
         self._wishes: collections.deque[str] = collections.deque()  # "request" / "release" (any thread)
         self._events: collections.deque[tuple[str, str]] = collections.deque()  # robot decisions (any thread)
         self._buttons: dict[str, bool] = {}
+        self._sent: np.ndarray | None = None  # the last engaged command
+        self._limit = config.rate_scale * al.MAX_RATE * config.dt
         self._lock = threading.Lock()
 
     # ---- inputs from the robot and the operator (any thread)
@@ -116,7 +122,7 @@ class TakeoverSession:
 
     # ---- the control tick
     def step(self, packets: Iterable[OperatorPacket]) -> Output:
-        d = self.hygiene.step(packets)
+        d = self.decision = self.hygiene.step(packets)
         now = self.clock()
         with self._lock:
             wishes, self._wishes = list(self._wishes), collections.deque()
@@ -143,9 +149,11 @@ class TakeoverSession:
         if self.phase == "anchoring":
             return self._anchor(d.inputs, robot, obs_count, now)
         if self.phase == "engaged":
-            cmd = self.retargeter.step(d.inputs).action if d.inputs is not None else self.retargeter.last_command
-            self.counters["commands" if d.inputs is not None else "held"] += 1
-            return Output(cmd, ())
+            if d.inputs is None:  # HOLD: the last safe command again
+                self.counters["held"] += 1
+                return Output(self._sent.copy(), ())
+            self.counters["commands"] += 1
+            return Output(self._rate_limited(self.retargeter.step(d.inputs).action), ())
         if self.phase in ("preview", "requested") and d.inputs is not None:
             self.preview = self.retargeter.step(d.inputs).action
             if self.phase == "requested" and now - self._since > self.config.reply_timeout_s:
@@ -185,10 +193,19 @@ class TakeoverSession:
         if inputs is None or robot is None or not (fresh or now - self._since > self.config.anchor_timeout_s):
             return Output(None, ())
         cmd = self.retargeter.take_over(robot, inputs).action  # = the robot's command at t_take
+        self._sent = cmd.copy()
         self.counters["engagements"] += 1
         self.last_reason = ""
         self._enter("engaged", now)
         return Output(cmd, ())
+
+    def _rate_limited(self, cmd: np.ndarray) -> np.ndarray:
+        """At most rate_scale * MAX_RATE * dt from the last command sent (the retargeter's IK already keeps the
+        arms within it; hand commands by eq. (20) follow the glove as fast as it moves)."""
+        step = np.clip(cmd - self._sent, -self._limit, self._limit)
+        self.counters["rate_limited"] += bool(np.any(step != cmd - self._sent))
+        self._sent = self._sent + step
+        return self._sent.copy()
 
     def _released_by_operator(self, now: float) -> Output:
         self.counters["released_operator"] += 1
@@ -213,3 +230,28 @@ class TakeoverSession:
     def stats(self) -> dict:
         return {"phase": self.phase, "last_reason": self.last_reason, "robot_mode": self.robot_mode,
                 **{k: int(v) for k, v in sorted(self.counters.items())}}
+
+
+@dataclass
+class ServiceState:
+    """What the HTTP side reads: the loop's phase and its newest snapshot (takeover, hygiene, source), written
+    by the control loop once per tick."""
+
+    robot_id: str
+    operator_id: str
+    source: str
+    loop: str = "waiting_for_bus"  # waiting_for_bus | running | stopped
+    _snapshot: dict = field(default_factory=dict, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def update(self, snapshot: dict) -> None:
+        with self._lock:
+            self._snapshot = snapshot
+
+    def snapshot(self) -> dict:
+        with self._lock:
+            return dict(self._snapshot)
+
+    @property
+    def phase(self) -> str:
+        return self.snapshot().get("takeover", {}).get("phase", "idle")

@@ -33,15 +33,16 @@ class Rig:
                                        clock=lambda: self.clock() * 1e-9)
         self.seq, self.x = 0, 0.3
 
-    def tick(self, *, send=True, dx=0.0, tracked=True, buttons=None, mode=None, robot=None):
+    def tick(self, *, send=True, dx=0.0, tracked=True, buttons=None, mode=None, robot=None, fingers=0.1):
         self.clock.advance(TICK_MS)
         if robot is not None or mode is not None:
             self.session.on_observation(q_robot() if robot is None else robot, mode or "idle")
         packets = []
         if send:
             self.seq, self.x = self.seq + 1, self.x + dx
-            packets = [packet(self.seq, self.clock(), left=side((self.x, 0.2, 1.0), tracked=tracked, name="left"),
-                              buttons=buttons)]
+            packets = [packet(self.seq, self.clock(), left=side((self.x, 0.2, 1.0), tracked=tracked,
+                                                                fingers=(fingers,) * 6, name="left"),
+                              right=side((0.3, -0.2, 1.0), fingers=(fingers,) * 6, name="right"), buttons=buttons)]
         return self.session.step(packets)
 
     def to_preview(self):
@@ -199,3 +200,16 @@ def test_the_robot_releasing_us_reanchors_the_preview():
     assert rig.session.phase == "preview" and "episode reset" in rig.session.last_reason
     arms = np.r_[al.LEFT_ARM, al.RIGHT_ARM]
     np.testing.assert_allclose(out.command[arms], q_robot(0.2)[arms], atol=1e-9)
+
+
+
+def test_engaged_commands_never_move_faster_than_the_robot_allows():
+    rig = Rig()
+    start = rig.engage().command
+    outs = [rig.tick(fingers=0.9) for _ in range(20)]  # the glove closes at once; eq. (20) would jump with it
+    cmds = np.array([start, *(o.command for o in outs)])
+    steps = np.abs(np.diff(cmds, axis=0))
+    assert steps.max() == pytest.approx(0.99 * al.HAND_MAX_RATE * al.CONTROL_DT)
+    assert np.all(steps <= 0.99 * al.MAX_RATE * al.CONTROL_DT + 1e-12)
+    assert cmds[-1][al.LEFT_HAND].min() > start[al.LEFT_HAND].max() + 0.3  # it got there, at the rate limit
+    assert rig.session.counters["rate_limited"] > 0

@@ -1,0 +1,109 @@
+"""The teleop service as an OS process on a real router with the robot_sim service (FakeRobot backend): the
+synthetic operator takes over and the robot executes its commands with no per-tick change above the safety rate
+limit; release over HTTP hands control back; a rejection's reason reaches /healthz; killing teleop while it holds
+the robot leads to hold, then safe stop (the robot's watchdog); SIGTERM releases the robot and exits 0."""
+
+from __future__ import annotations
+
+import signal
+
+import numpy as np
+import pytest
+
+from shared import action_layout as al
+from shared.bus import Publisher
+from shared.messages import TakeoverEvent
+from tests.conftest import eventually, spawn, stop, wait_line
+from tests.robot_sim.bus_client import KEYS
+from tests.teleop.loop_rig import ROBOT, http, make_expert_store, per_tick_steps, running_loop
+
+RATE_LIMIT = al.MAX_RATE * al.CONTROL_DT  # the robot's safety layer, per tick (rate_scale 1)
+
+
+@pytest.fixture(scope="module")
+def expert_store(tmp_path_factory):
+    return make_expert_store(tmp_path_factory.mktemp("expert"))
+
+
+def synthetic(store: str, *extra: str) -> tuple[str, ...]:
+    return ("--source", "synthetic", "--expert-store", store, "--synthetic", "clean", "--auto-request", *extra)
+
+
+def engaged(loop) -> None:
+    loop.col.wait(lambda c: loop.robot_events("engaged"), 30.0, "the robot engaging the operator")
+    loop.col.wait(lambda c: len(loop.teleop_obs()) >= 45, 10.0, "1.5 s of teleop control")
+
+
+def test_a_takeover_engages_and_the_robot_executes_teleop_commands_within_the_rate_limit(expert_store):
+    with running_loop(*synthetic(expert_store)) as loop:
+        engaged(loop)
+        with loop.col.lock:
+            obs, status = list(loop.col.obs), list(loop.col.status)
+        steps = per_tick_steps(obs)  # across the switch from idle to teleop too
+        assert len(steps) > 40 and np.all(steps <= RATE_LIMIT + 1e-5), (steps.max(axis=0) - RATE_LIMIT).max()
+        teleop = [o for o in obs if o.mode == "teleop"]
+        moved = np.abs(np.asarray(teleop[-1].last_command) - np.asarray(teleop[0].last_command)).max()
+        assert moved > 0.02  # the robot follows the operator, not a held command
+        assert status[-1].counters["teleop_received"] > 0 and status[-1].counters["takeover_engaged"] == 1
+        assert status[-1].counters["safety_rate_limited"] == 0  # teleop's own limit: the robot's never acted
+        h = loop.health()
+        assert h["bus"] == "connected" and h["takeover"]["phase"] == "engaged" and h["takeover"]["engagements"] == 1
+        assert h["hygiene"]["state"] in ("live", "bridging") and h["counters"]["commands_sent"] > 0
+
+
+def test_release_over_http_hands_control_back(expert_store):
+    with running_loop(*synthetic(expert_store, "--retry-after-s", "60")) as loop:
+        engaged(loop)
+        code, body = http(loop.url + "/v1/release", "POST")
+        assert code == 202 and body["released"]
+        loop.col.wait(lambda c: c.status and c.status[-1].mode != "teleop" and c.status[-1].counters[
+            "takeover_released"] == 1, 5.0, "the robot leaving teleop")
+        assert loop.health()["takeover"]["phase"] == "preview"
+        code, body = http(loop.url + "/v1/release", "POST")
+        assert code == 409 and "not held" in body["detail"]
+
+
+def test_a_rejected_request_reports_the_reason(expert_store):
+    with running_loop(*synthetic(expert_store)) as loop:
+        with Publisher(loop.session, KEYS.robot_takeover(ROBOT), TakeoverEvent) as pub:  # someone else first
+            loop.col.wait(lambda c: c.obs, 10.0, "an observation")
+            pub.put(TakeoverEvent.create(source="test", robot_id=ROBOT, kind="request", operator_id="other"))
+        eventually(lambda: "held by operator 'other'" in loop.health()["takeover"]["last_reason"], 30.0,
+                   "the rejection reason on /healthz")
+        h = loop.health()
+        assert h["takeover"]["robot_rejected"] >= 1 and h["takeover"]["phase"] in ("preview", "requested")
+
+
+def test_killing_teleop_while_it_holds_the_robot_leads_to_hold_then_safe_stop(expert_store):
+    with running_loop(*synthetic(expert_store)) as loop:
+        engaged(loop)
+        loop.teleop.send_signal(signal.SIGKILL)
+        loop.teleop.wait(5)
+        loop.col.wait(lambda c: any(s.mode == "stopped" for s in c.status), 5.0, "a safe stop")
+        with loop.col.lock:
+            modes = [s.mode for s in loop.col.status]
+        after = modes[len(modes) - 1 - modes[::-1].index("teleop"):]  # from the last teleop status on
+        assert after.index("hold") < after.index("stopped")
+        assert loop.col.status[-1].counters["takeover_released"] == 0  # nobody released it: the watchdog acted
+
+
+def test_sigterm_releases_the_robot_and_exits_0(expert_store):
+    with running_loop(*synthetic(expert_store)) as loop:
+        engaged(loop)
+        loop.teleop.send_signal(signal.SIGTERM)
+        assert loop.teleop.wait(10) == 0
+        loop.col.wait(lambda c: c.status and c.status[-1].counters["takeover_released"] == 1, 5.0,
+                      "the release sent on the way out")
+
+
+def test_serves_http_without_a_router_and_names_the_phase_on_a_takeover_too_early():
+    env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": "tcp/127.0.0.1:1", "EW2D_ZENOH_MULTICAST": "false"}
+    proc = spawn("services.teleop", "--port", "0", env=env)
+    try:
+        url = wait_line(proc, "READY", timeout=60).split()[1]
+        code, h = http(url + "/healthz")
+        assert code == 200 and h["bus"] == "connecting" and h["loop"] == "waiting_for_bus"
+        code, body = http(url + "/v1/takeover", "POST")
+        assert code == 409 and "phase idle" in body["detail"]
+    finally:
+        assert stop(proc) == 0
