@@ -37,9 +37,11 @@ services:
     volumes: ["./runs:/app/runs"]
     depends_on: [router]
 
-  # teleop joins here once services/teleop has its entry point:
-  # teleop:
-  #   build: {context: ., args: {EXTRAS: teleop}}
-  #   command: python -m services.teleop
-  #   environment: {<<: *bus}
-  #   depends_on: [router]
+  teleop:
+    # fastapi / uvicorn come with robot_sim's extra until pyproject's teleop extra lists them
+    build: {context: ., args: {EXTRAS: "teleop,robot_sim"}}
+    command: python -m services.teleop --host 0.0.0.0 --port 8030
+    # headset apps connect to ws://127.0.0.1:8030/v1/teleop/ws; EW2D_TELEOP_SOURCE: zenoh for OperatorInput on the bus
+    environment: {<<: *bus, EW2D_TELEOP_ROBOT_ID: robot0, EW2D_TELEOP_SOURCE: bridge}
+    ports: ["127.0.0.1:8030:8030"]
+    depends_on: [router]

@@ -1,9 +1,13 @@
 """Local launcher: the full loop without docker -- an embedded zenoh router plus every service, as OS processes.
 
     python -m services.launcher [--duration S] [--until-chunks N] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
+                                [--expert-store DIR]
 
-Services whose package has no ``__main__`` yet are reported and skipped. Every child gets the same bus settings
-(``EW2D_ZENOH_*``) pointing at the router. Ctrl-C (or --duration) stops everything.
+Services whose package has no ``__main__`` yet are reported and skipped. teleop runs the synthetic operator (an
+expert episode of ``--expert-store``, default ``EW2D_TELEOP_EXPERT_STORE``, replayed as a tracked person; it
+previews, and takes over on ``POST http://127.0.0.1:8030/v1/takeover``) when that store holds an episode, else the
+zenoh source (OperatorInput on the bus); an ``EW2D_TELEOP_SOURCE`` in the environment wins over both. Every child
+gets the same bus settings (``EW2D_ZENOH_*``) pointing at the router. Ctrl-C (or --duration) stops everything.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 
 from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
 from shared.bus.settings import DEFAULT_ROUTER
+from shared.episodes import EpisodeStore
 from shared.keys import Keys
 from shared.messages import Observation, RobotStatus
 
@@ -37,6 +42,24 @@ def _start_router(listen: str) -> subprocess.Popen:
         proc.kill()
         raise RuntimeError(f"embedded router did not start (said {line!r})")
     return proc
+
+
+def service_args(name: str, expert_store: str) -> list[str]:
+    """Extra flags of a service: teleop's input source (see the module docstring); logs the choice."""
+    if name != "teleop" or os.environ.get("EW2D_TELEOP_SOURCE"):
+        return []
+    why = "no expert episode store given (--expert-store / EW2D_TELEOP_EXPERT_STORE)"
+    if expert_store:
+        try:
+            n = len(EpisodeStore(expert_store, create=False))
+            why = "" if n else f"the expert store {expert_store} holds no episode"
+        except (OSError, ValueError) as e:
+            why = f"the expert store is not usable ({e})"
+    if why:
+        log.info("teleop: %s: zenoh source (OperatorInput on the bus)", why)
+        return ["--source", "zenoh"]
+    log.info("teleop: synthetic operator replaying %s episode 0; take over with POST /v1/takeover", expert_store)
+    return ["--source", "synthetic", "--expert-store", expert_store]
 
 
 def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
@@ -70,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
     ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES) + " ('none': router only)")
     ap.add_argument("--listen", default=DEFAULT_ROUTER, help="router endpoint")
+    ap.add_argument("--expert-store", default=os.environ.get("EW2D_TELEOP_EXPERT_STORE", ""),
+                    help="expert EpisodeStore for teleop's synthetic operator (default EW2D_TELEOP_EXPERT_STORE)")
     ap.add_argument("--report-every", type=float, default=5.0, help="seconds between robot status lines")
     ap.add_argument("--until-chunks", type=int, default=0,
                     help="stop (exit 0) once a robot has accepted this many policy chunks; with --duration as the "
@@ -96,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             if importlib.util.find_spec(f"services.{name}.__main__") is None:
                 log.warning("service %s is not implemented yet: skipped", name)
                 continue
-            children[name] = subprocess.Popen([sys.executable, "-m", f"services.{name}"], env=env)
+            children[name] = subprocess.Popen([sys.executable, "-m", f"services.{name}",
+                                               *service_args(name, args.expert_store)], env=env)
             log.info("started %s (pid %d)", name, children[name].pid)
         with open_session(settings) as session:
             watcher = watch_alive(session, keys, lambda s, i, up: log.info("%s/%s %s", s, i, "up" if up else "down"))
