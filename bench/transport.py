@@ -8,9 +8,11 @@ router process (the deployment default):
   - raw:   the same encoded bytes, zenoh put/subscribe only, no decoding.
 Batches of the two alternate so machine noise hits both alike. The ratio typed / raw is the headline (goal
 <= 1.6); the difference of the medians, the absolute overhead of two validated decodes and two encodes, is also
-reported, as it moves less with the machine's load than the raw round trip does (mostly wake-up latency). Also
-reported: JPEG encode/decode of the three frames (the cost a producer / a pixel consumer pays once, outside the
-transport).
+reported, as it moves less with the machine's load than the raw round trip does (mostly wake-up latency). So is
+that codec work measured in a tight loop in this process (``codec_hot_ms_per_rt``: what the overhead would be if
+the round trip found caches warm; between samples they are not, and the overhead is several times this), and the
+overhead the goal allows at the measured raw round trip (0.6 x raw). Also reported: JPEG encode/decode of the three
+frames (the cost a producer / a pixel consumer pays once, outside the transport).
 
     .venv/bin/python bench/transport.py [--n 400]
 Last line: one JSON object of the figures.
@@ -118,6 +120,22 @@ def _measure(session, echo_args, payload, obs0, n, batch):
         echo.wait(5)
 
 
+def hot_codec_ms(obs: Observation, payload: bytes, rounds: int = 15, per: int = 40) -> float:
+    """What a typed round trip does beyond the raw one, in a tight loop: two validated decodes, two encodes and the
+    initiator's copy of the payload out of zenoh's (the echo copies it in both paths). Milliseconds, median."""
+    times = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(per):
+            codec.decode(payload, Observation)
+            codec.encode(obs)
+            codec.decode(payload, Observation)
+            codec.encode(obs)
+            bytearray(payload)  # as large a copy as to_bytes()
+        times.append((time.perf_counter() - t) / per)
+    return float(np.median(times)) * 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000, help="round trips per path and topology")
@@ -143,6 +161,7 @@ def main() -> None:
     payload = codec.encode(obs0)
 
     results = {topo: measure(payload, obs0, topo, args.n, args.batch) for topo in ("p2p", "router")}
+    hot = hot_codec_ms(obs0, payload)
     raw, typed = results["p2p"]
     r_raw, r_typed = results["router"]
 
@@ -157,6 +176,9 @@ def main() -> None:
         "router_ratio_p99": round(pct(r_typed, 99) / pct(r_raw, 99), 3),
         "bus_overhead_ms_p50": round(pct(typed, 50) - pct(raw, 50), 3),
         "router_bus_overhead_ms_p50": round(pct(r_typed, 50) - pct(r_raw, 50), 3),
+        "codec_hot_ms_per_rt": round(hot, 3),
+        "goal_overhead_ms_p50": round(0.6 * pct(raw, 50), 3),
+        "router_goal_overhead_ms_p50": round(0.6 * pct(r_raw, 50), 3),
         "n": len(raw),
     }
     print(f"Observation with 3x240x320 JPEG + state: {fig['payload_kb']} KiB, {fig['n']} round trips per path")
@@ -167,6 +189,9 @@ def main() -> None:
     print(f"  via the embedded router (the default topology): codec+bus p50 {fig['router_bus_rt_ms_p50']:.3f} ms, "
           f"raw {fig['router_raw_rt_ms_p50']:.3f} ms, ratio p50 {fig['router_ratio_p50']:.2f} "
           f"p99 {fig['router_ratio_p99']:.2f}, overhead p50 {fig['router_bus_overhead_ms_p50']:.3f} ms")
+    print(f"  the goal allows an overhead of {fig['goal_overhead_ms_p50']:.3f} ms p2p, "
+          f"{fig['router_goal_overhead_ms_p50']:.3f} ms via the router (0.6 x raw); the codec work of a round trip "
+          f"takes {fig['codec_hot_ms_per_rt']:.3f} ms in a tight loop (warm caches)")
     print(f"  outside the transport: JPEG encode of the 3 frames {fig['jpeg_encode_3_ms']:.2f} ms, "
           f"decode {fig['jpeg_decode_3_ms']:.2f} ms")
     print(json.dumps(fig))
