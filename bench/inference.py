@@ -15,16 +15,8 @@ Overhead = p50(transport) / p50(direct) - 1 (target <= 10 %); chunk latency targ
 For HTTP also a paired figure, free of model-time noise: per call, round trip minus the model time the server
 reports for that same call (header x-infer-ms), as a fraction of p50(direct).
 
-Websocket overhead (openpi protocol), free of model time: ``bench/openpi_servers.py`` runs our server (what
-``python -m services.inference`` serves: the openpi websocket on its own port, and uvicorn with the ``/ws`` route)
-and a bare reference server (``websockets`` + openpi_client's ``msgpack_numpy``: unpack -> infer -> pack), each in
-its own process with a zero-model policy (a fixed 50x24 chunk). The unmodified ``openpi_client``
-``WebsocketClientPolicy`` sends the same observation (state + three 240x320 cameras, raw arrays or ``shared.codec``
-JPEG image maps) to each: our dedicated port, our uvicorn route (the previous way, its own process), the bare
-server and a second bare server (the noise floor), one call each in turn, the order reversed every other round;
-all raw rounds, then all JPEG rounds (a robot streams one format). Overhead per call = round trip - the model time
-the server reports (``server_timing.infer_ms``); p50 per run, median and range over the runs. Target: ours <= 1.0x
-bare, raw and JPEG.
+Websocket overhead (openpi protocol), free of model time, our server vs a bare openpi-style one:
+``bench/openpi_servers.py`` (``ws_overhead``). Target: ours <= 1.0x bare, raw and JPEG.
 
     .venv/bin/python bench/inference.py [--n 100] [--ws-n 150] [--ws-runs 5] [--ws-only]
 Last line: one JSON object of the figures.
@@ -35,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import threading
 import time
@@ -49,7 +40,7 @@ sys.path.insert(0, str(REPO))
 import httpx  # noqa: E402
 from _common import free_port, pct, scene  # noqa: E402
 import torch  # noqa: E402
-from openpi_client.websocket_client_policy import WebsocketClientPolicy  # noqa: E402
+from openpi_servers import ready, start, ws_overhead  # noqa: E402
 
 from services.inference.policy import LocalModelPolicy  # noqa: E402
 from shared import codec  # noqa: E402
@@ -57,97 +48,6 @@ from shared.action_layout import REST  # noqa: E402
 from shared.bus import BusSettings, Subscriber, open_session  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import ActionChunk, Observation  # noqa: E402
-
-
-def start(args: list[str], env: dict | None = None) -> subprocess.Popen:
-    """``python ARGS`` from the repo root (stdout read by ``ready``)."""
-    return subprocess.Popen([sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
-
-
-def ready(proc: subprocess.Popen) -> list[str]:
-    """The URLs of ``proc``'s READY line, once it printed it."""
-    for _ in range(50):
-        line = proc.stdout.readline()
-        if "READY" in line:
-            return line.split()[1:]
-        if not line:
-            break
-    proc.kill()
-    raise RuntimeError(f"{' '.join(proc.args)} did not start")
-
-
-WS_CLIENTS = ("ours", "ours_http_route", "bare", "bare2")
-
-
-def ws_servers() -> tuple[dict[str, subprocess.Popen], dict[str, WebsocketClientPolicy]]:
-    """One server process per client (so no client's cleanup lands on another's call), all started together."""
-    script = str(REPO / "bench" / "openpi_servers.py")
-    procs = {k: start([script, "ours" if k.startswith("ours") else "bare"]) for k in WS_CLIENTS}
-    try:
-        urls = {k: ready(p) for k, p in procs.items()}
-    except Exception:
-        stop_all(procs)
-        raise
-    urls["ours_http_route"] = [urls["ours_http_route"][0].replace("http", "ws", 1) + "/ws"]  # uvicorn's route
-    return procs, {k: WebsocketClientPolicy(u[-1]) for k, u in urls.items()}  # ours: the dedicated port
-
-
-def stop_all(procs: dict[str, subprocess.Popen]) -> None:
-    for p in procs.values():
-        p.terminate()
-    for p in procs.values():
-        p.wait(10)
-
-
-def ws_run(clients: dict, images: dict, q: np.ndarray, n: int, warmup: int) -> dict[str, float]:
-    """One run: ``n`` rounds of one call per client (order reversed every other round); p50 overhead (ms) each."""
-    over: dict[str, list[float]] = {k: [] for k in clients}
-    names = list(clients)
-    for i in range(warmup + n):
-        for k in names if i % 2 == 0 else reversed(names):
-            obs = {"state": q, "images": images, "prompt": "put the cup on the plate", "robot_id": "bench",
-                   "step": i, "seq": i}
-            t0 = time.perf_counter()
-            out = clients[k].infer(obs)
-            dt = time.perf_counter() - t0
-            if i >= warmup:
-                over[k].append(dt - out["server_timing"]["infer_ms"] / 1e3)
-    return {k: pct(xs, 50) for k, xs in over.items()}
-
-
-def ws_overhead(frames: dict, q: np.ndarray, n: int, runs: int, warmup: int = 20) -> dict:
-    """Per-call websocket overhead (round trip - server-reported model time) of our server vs the bare one: p50 of
-    each run, then the median and range over ``runs`` runs; a run is raw images, then JPEG (a robot streams one
-    format), each server called in turn."""
-    jpeg = {c: codec.encode_image(f, "jpeg") for c, f in frames.items()}  # shared.codec's image map
-    procs, clients = ws_servers()
-    try:
-        per_run = [{(k, fmt): v for fmt, images in (("raw", frames), ("jpeg", jpeg))
-                    for k, v in ws_run(clients, images, q, n, warmup).items()} for _ in range(runs)]
-    finally:
-        stop_all(procs)
-    out: dict = {"ws_runs": runs, "ws_calls_per_run": n}
-
-    def put(key: str, xs: list[float]) -> tuple[float, float, float]:
-        med, lo, hi = float(np.median(xs)), min(xs), max(xs)
-        out[key], out[key + "_range"] = round(med, 3), [round(lo, 3), round(hi, 3)]
-        return med, lo, hi
-
-    for fmt in ("raw", "jpeg"):
-        for k in WS_CLIENTS:
-            put(f"{k}_overhead_ms_{fmt}", [r[(k, fmt)] for r in per_run])
-        ratio = put(f"ratio_{fmt}", [r[("ours", fmt)] / r[("bare", fmt)] for r in per_run])
-        route = put(f"ratio_http_route_{fmt}", [r[("ours_http_route", fmt)] / r[("bare", fmt)] for r in per_run])
-        noise = put(f"noise_ratio_bare2_{fmt}", [r[("bare2", fmt)] / r[("bare", fmt)] for r in per_run])
-        ms = {k: out[f"{k}_overhead_ms_{fmt}"] for k in WS_CLIENTS}
-        print(f"websocket {fmt:<4} overhead p50 (median of {runs} runs): ours {ms['ours']:.3f} ms, bare "
-              f"{ms['bare']:.3f} ms -> {ratio[0]:.2f}x ({ratio[1]:.2f}-{ratio[2]:.2f})"
-              f"{'' if ratio[0] <= 1.0 else '  [misses <= 1.0x]'}; uvicorn route {ms['ours_http_route']:.3f} ms "
-              f"{route[0]:.2f}x ({route[1]:.2f}-{route[2]:.2f}); bare vs bare {noise[0]:.2f}x "
-              f"({noise[1]:.2f}-{noise[2]:.2f})")
-    out["ws_overhead_ok"] = out["ratio_raw"] <= 1.0 and out["ratio_jpeg"] <= 1.0
-    out["ws_overhead_ok_every_run"] = out["ratio_raw_range"][1] <= 1.0 and out["ratio_jpeg_range"][1] <= 1.0
-    return out
 
 
 class ZenohClient:
