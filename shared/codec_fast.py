@@ -4,11 +4,13 @@
 max_length/min_length/pattern, bools, str Literals, nested models, optionals, dicts with max/min_length, the array
 and image types of ``shared.arrays`` -- and its validators (one-argument field validators before/after and model
 validators after, called as they are), and writes one straight-line Python function per model, as ``dataclasses``
-writes ``__init__`` (``source(cls)`` shows it). The function accepts only what ``model_validate`` of the revived
-map accepts and builds the same instance (``__dict__`` in field order, the same fields set); on an error, or on any
-form it does not vouch for (an int sent for a float, an openpi numpy scalar, a field given by its python name), it
-raises ``Bail`` and the codec runs the slow path, whose error names the field. A model with a type, config or
-validator it does not know gets no fast path (``None``). Pydantic stays the definition; this only reads it.
+writes ``__init__`` (``source(cls)`` shows it): fields read by subscript, a short vector's common wire form checked
+inline, other arrays and images by their type's ``from_wire``, the instance set up as ``model_construct`` does. It
+accepts only what ``model_validate`` of the revived map accepts and builds the same instance (``__dict__`` in field
+order, the same fields set); on an error, or on any form it does not vouch for (an int sent for a float, an openpi
+numpy scalar, a field given by its python name), it raises ``Bail`` and the codec runs the slow path, whose error
+names the field. A model with a type, config or validator it does not know gets no fast path (``None``). Pydantic
+stays the definition; this only reads it.
 """
 
 from __future__ import annotations
