@@ -83,6 +83,13 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
+def _writable(a: np.ndarray) -> np.ndarray:
+    """A contiguous array torch may wrap: decoded arrays are read-only views of the received bytes, and
+    ``torch.from_numpy`` of a read-only array is undefined behaviour if written (and warns), so those are copied."""
+    a = np.ascontiguousarray(a)
+    return a if a.flags.writeable else a.copy()
+
+
 def observation_batch(obs: Observation, cameras: tuple[str, ...], input_hw: tuple[int, int]) -> dict:
     """One Observation -> the model's batch dict (B = 1), on CPU; the model moves it to its device.
 
@@ -95,10 +102,10 @@ def observation_batch(obs: Observation, cameras: tuple[str, ...], input_hw: tupl
             px = obs.images[c]
         except DecodeError as e:  # a JPEG that fails to decode surfaces on first access
             raise ObservationError(e.field, e.problem, e.value) from None
-        return torch.from_numpy(np.ascontiguousarray(resize_image(px, input_hw)))[None]
+        return torch.from_numpy(_writable(resize_image(px, input_hw)))[None]
 
     images = dict(zip(cameras, _pool().map(prepare, cameras)))
-    return {"images": images, "q": torch.from_numpy(np.asarray(obs.q, np.float32))[None],
+    return {"images": images, "q": torch.from_numpy(_writable(np.asarray(obs.q, np.float32)))[None],
             "instruction": [obs.instruction]}
 
 
