@@ -42,6 +42,7 @@ from services.inference.host import PolicyHost
 from services.inference.openpi_wire import OpenpiSession
 from services.kit import bind_socket
 from shared.kit import authorized
+from shared.kit.auth import REFUSED as AUTH_REFUSED
 
 log = logging.getLogger("ew2d.inference.ws")
 PATHS = ("/", "/ws")
@@ -49,7 +50,7 @@ MAX_MESSAGE_BYTES = 64 << 20  # as uvicorn's ws_max_size on the HTTP port; a lar
 READ_BUFFER_BYTES = 1 << 20
 OPEN_TIMEOUT_S = 10.0  # a connection must complete its handshake within this
 PING_INTERVAL_S = 20.0  # keepalive: a ping this often, the connection closed (1011) if the last one got no pong
-REFUSED = "authorization: missing or wrong API key (send 'Authorization: Api-Key <key>' or 'Bearer <key>')\n"
+REFUSED = AUTH_REFUSED + "\n"
 
 
 class _Connection(asyncio.BufferedProtocol):

@@ -7,9 +7,8 @@ from typing import Callable
 
 from fastapi import HTTPException, Request, WebSocket
 
+from shared.kit.auth import REFUSED as DETAIL
 from shared.kit.auth import authorized
-
-DETAIL = "authorization: missing or wrong API key (send 'Authorization: Api-Key <key>' or 'Bearer <key>')"
 
 
 def api_key_dependency(api_key: str | None) -> Callable[[Request], None]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hmac
 
 SCHEMES = ("api-key", "bearer")
+REFUSED = "authorization: missing or wrong API key (send 'Authorization: Api-Key <key>' or 'Bearer <key>')"
 
 
 def authorized(header: str | None, api_key: str | None) -> bool:
