@@ -27,6 +27,7 @@ from services.teleop.app import create_app
 from services.teleop.expert_replay import ExpertTrajectory
 from services.teleop.hygiene import InputHygiene
 from services.teleop.node import TeleopNode
+from services.teleop.recorder import DaggerRecorder
 from services.teleop.retarget import RetargetConfig, Retargeter
 from services.teleop.session import ServiceState, TakeoverSession
 from services.teleop.settings import TeleopSettings, parse_args
@@ -37,11 +38,6 @@ from shared import action_layout as al
 from shared.bus import BusConnection
 from shared.episodes import EpisodeStore
 from shared.keys import Keys
-
-try:  # the DAgger recorder is optional (--record DIR)
-    from services.teleop.recorder import DaggerRecorder
-except ImportError:
-    DaggerRecorder = None
 
 log = logging.getLogger("ew2d.teleop")
 SYNTHETIC_LEAD_S = 0.5
@@ -83,12 +79,9 @@ def source_factory(s: TeleopSettings, keys: Keys, bridge: QueuedSource | None,
     return on_session
 
 
-def make_recorder(s: TeleopSettings):
-    if s.record is None:
-        return None
-    if DaggerRecorder is None:
-        raise SystemExit("record: services.teleop.recorder is not available in this checkout")
-    return DaggerRecorder(s.record)
+def make_recorder(s: TeleopSettings) -> DaggerRecorder | None:
+    """DAgger: one intervention episode per engagement into the EpisodeStore at ``--record``."""
+    return None if s.record is None else DaggerRecorder(s.record, fps=s.control_hz)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,10 +28,11 @@ from services.teleop.session import HELD, ServiceState, TakeoverSession
 from services.teleop.sources import QueuedSource
 
 EVENT_POLL_S = 0.05
+IDLE = {"phase": "idle", "last_reason": "", "robot_mode": ""}  # before the loop's first tick
 
 
 def _takeover(state: ServiceState) -> dict:
-    return state.snapshot().get("takeover", {"phase": "idle", "last_reason": ""})
+    return state.snapshot().get("takeover", dict(IDLE))
 
 
 def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str | None = None,
@@ -43,7 +44,7 @@ def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str |
     def healthz() -> dict:
         return {"status": "ok", "robot_id": state.robot_id, "operator_id": state.operator_id,
                 "source": state.source, "bus": bus_state() if bus_state else "disabled", "loop": state.loop,
-                **{"takeover": {"phase": "idle"}, "hygiene": {}, "input": {}, "counters": {}, **state.snapshot()}}
+                **{"takeover": dict(IDLE), "hygiene": {}, "input": {}, "counters": {}, **state.snapshot()}}
 
     @v1.get("/takeover")
     def takeover_state() -> dict:

@@ -41,9 +41,10 @@ class TeleopNode:
         self.src = f"teleop/{self.operator_id}"
         self.make_source, self.source = make_source, None if start_with_robot else make_source()
         self.recorder = recorder
-        self.counters = {"ticks": 0, "overruns": 0, "commands_sent": 0, "events_sent": 0, "observations": 0}
+        self.counters = {"ticks": 0, "overruns": 0, "commands_sent": 0, "events_sent": 0, "observations": 0,
+                         "tick_errors": 0}
         self._seq = {"cmd": 0, "event": 0}
-        self._log_reject = RateLimitedLog(log)
+        self._log_reject, self._log_tick = RateLimitedLog(log), RateLimitedLog(log)
         self.obs = LatestSubscriber(session, keys.robot_obs(robot_id), Observation)
         self.cmd_pub = Publisher(session, keys.robot_teleop_cmd(robot_id), JointCommand, express=True)
         self.event_pub = Publisher(session, keys.robot_takeover(robot_id), TakeoverEvent, drop_when_congested=False)
@@ -83,10 +84,10 @@ class TeleopNode:
         if self.takeover.phase != before:
             log.info("takeover phase %s -> %s%s", before, self.takeover.phase,
                      f" ({self.takeover.last_reason})" if self.takeover.last_reason else "")
-        if self.recorder is not None:
-            self._record(before, out.command)
         self.counters["ticks"] += 1
         self.state.update(self.snapshot())
+        if self.recorder is not None:  # after the snapshot: committing an episode takes a while (fsync)
+            self._record(before, out.command)
 
     def _record(self, before: str, command) -> None:
         """DAgger: one intervention episode per engagement (observation, executed command, raw operator packet)."""
@@ -94,7 +95,8 @@ class TeleopNode:
         if now == "engaged" and before != "engaged" and self._latest is not None:
             self.recorder.begin(self.robot_id, self.operator_id, self._latest.instruction, "")
         elif before == "engaged" and now != "engaged":
-            self.recorder.end(None)
+            index = self.recorder.end(None, reason=self.takeover.last_reason or "released")
+            log.info("DAgger episode %s recorded", index)
         if now == "engaged" and command is not None and self._latest is not None:
             self.recorder.add(self._latest, command, self.takeover.hygiene.gate.packet)
 
@@ -115,7 +117,11 @@ class TeleopNode:
         self.state.loop = "running"
         next_t = time.monotonic()
         while not stop.is_set():
-            self.tick()
+            try:
+                self.tick()
+            except Exception as e:  # the loop must survive anything; counted and logged rate-limited
+                self.counters["tick_errors"] += 1
+                self._log_tick(logging.ERROR, "teleop tick failed: %r", e, exc_info=True)
             next_t += self.dt
             delay = next_t - time.monotonic()
             if delay < 0:
@@ -125,6 +131,8 @@ class TeleopNode:
                 stop.wait(delay)
         if self.takeover.phase in HELD:  # a clean stop hands the robot back at once (a crash: the watchdog)
             self._send_event("released", "teleop stopping")
+        if self.recorder is not None and self.recorder.recording:
+            self.recorder.end(None, reason="teleop stopping")
         self.state.loop = "stopped"
 
     def close(self) -> None:

@@ -8,6 +8,7 @@ import urllib.error
 import urllib.request
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -56,8 +57,9 @@ class Loop:
 
 
 @contextmanager
-def running_loop(*teleop_flags: str):
-    """Router + fake robot + teleop (``teleop_flags`` added); yields a ``Loop``. Everything is stopped after."""
+def running_loop(*teleop_flags: str, before_teleop: Callable[[object, Collector], None] | None = None):
+    """Router + fake robot + teleop (``teleop_flags`` added); yields a ``Loop``. Everything is stopped after.
+    ``before_teleop(session, collector)`` runs once the robot publishes, before teleop starts."""
     port = free_port()
     env = router_env(port)
     procs = [spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")]
@@ -66,6 +68,9 @@ def running_loop(*teleop_flags: str):
         procs.append(spawn("tests.robot_sim.fake_service", *ROBOT_FLAGS, "--port", "0", env=env))
         wait_line(procs[1], "READY", timeout=120)
         with client(f"tcp/127.0.0.1:{port}", ROBOT) as (session, col):
+            if before_teleop is not None:
+                col.wait(lambda c: c.obs, 10.0, "an observation of the robot")
+                before_teleop(session, col)
             procs.append(spawn("services.teleop", "--robot-id", ROBOT, "--port", "0", *teleop_flags, env=env))
             url = wait_line(procs[2], "READY", timeout=120).split()[1]
             yield Loop(session, col, procs[2], url)

@@ -12,6 +12,7 @@ import pytest
 
 from shared import action_layout as al
 from shared.bus import Publisher
+from shared.episodes import EpisodeStore
 from shared.messages import TakeoverEvent
 from tests.conftest import eventually, spawn, stop, wait_line
 from tests.robot_sim.bus_client import KEYS
@@ -51,23 +52,30 @@ def test_a_takeover_engages_and_the_robot_executes_teleop_commands_within_the_ra
         assert h["hygiene"]["state"] in ("live", "bridging") and h["counters"]["commands_sent"] > 0
 
 
-def test_release_over_http_hands_control_back(expert_store):
-    with running_loop(*synthetic(expert_store, "--retry-after-s", "60")) as loop:
+def test_release_over_http_hands_control_back_and_the_intervention_is_recorded(expert_store, tmp_path):
+    with running_loop(*synthetic(expert_store, "--retry-after-s", "60", "--record", str(tmp_path))) as loop:
         engaged(loop)
         code, body = http(loop.url + "/v1/release", "POST")
         assert code == 202 and body["released"]
         loop.col.wait(lambda c: c.status and c.status[-1].mode != "teleop" and c.status[-1].counters[
             "takeover_released"] == 1, 5.0, "the robot leaving teleop")
-        assert loop.health()["takeover"]["phase"] == "preview"
+        eventually(lambda: loop.health()["takeover"]["phase"] == "preview", 5.0, "phase preview")
         code, body = http(loop.url + "/v1/release", "POST")
         assert code == 409 and "not held" in body["detail"]
+        store = eventually(lambda: (s := EpisodeStore(tmp_path, create=False)) and len(s) == 1 and s, 5.0,
+                           "one DAgger episode")
+        ep = store.load(0)
+        assert ep.meta["intervention"] and ep.meta["operator_id"] == "operator0" and len(ep) >= 30
 
 
 def test_a_rejected_request_reports_the_reason(expert_store):
-    with running_loop(*synthetic(expert_store)) as loop:
-        with Publisher(loop.session, KEYS.robot_takeover(ROBOT), TakeoverEvent) as pub:  # someone else first
-            loop.col.wait(lambda c: c.obs, 10.0, "an observation")
+    def someone_else_holds_the_robot(session, col):
+        with Publisher(session, KEYS.robot_takeover(ROBOT), TakeoverEvent) as pub:
             pub.put(TakeoverEvent.create(source="test", robot_id=ROBOT, kind="request", operator_id="other"))
+            col.wait(lambda c: any(e.kind == "engaged" and e.operator_id == "other" for e in c.events), 10.0,
+                     "the robot engaging operator 'other'")
+
+    with running_loop(*synthetic(expert_store), before_teleop=someone_else_holds_the_robot) as loop:
         eventually(lambda: "held by operator 'other'" in loop.health()["takeover"]["last_reason"], 30.0,
                    "the rejection reason on /healthz")
         h = loop.health()
