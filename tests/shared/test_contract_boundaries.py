@@ -32,8 +32,8 @@ def test_launcher_starts_the_router_passes_its_bus_self_check_and_stops():
 
 def test_the_main_job_runs_the_loop_robot_executes_chunks_from_the_policy_server():
     port = free_port()
-    env = {**os.environ, "EW2D_INFER_PORT": "0", "EW2D_ALIGN_PORT": "0", "MUJOCO_GL": "egl",
-           "PYOPENGL_PLATFORM": "egl"}
+    env = {**os.environ, "EW2D_INFER_PORT": "0", "EW2D_ALIGN_PORT": "0", "EW2D_ROBOT_PORT": "0",
+           "EW2D_TELEOP_PORT": "0", "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}  # any free HTTP ports
     # ends as soon as the robot has accepted 3 chunks (exit 0); 90 s is only the deadline
     out = subprocess.run([sys.executable, "-m", "services.launcher", "--only", "robot_sim,inference", "--duration",
                           "90", "--until-chunks", "3", "--listen", f"tcp/127.0.0.1:{port}"], cwd=REPO, env=env,
