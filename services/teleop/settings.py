@@ -32,6 +32,9 @@ class TeleopSettings(BaseSettings):
     synthetic_seed: int = 0
     expert_store: Path | None = None  # an EpisodeStore holding expert episodes (source R)
     expert_episode: Annotated[int, Field(ge=0)] = 0  # the index in it
+    synthetic_still_s: Annotated[float, Field(ge=0.0, le=30.0)] = 1.0  # the operator holds the first pose this
+    # long before the demonstration (time to take over: motion during the preview is not the robot's) and the
+    # last one after it (the robot, a few ticks behind through the filter, settles)
     control_hz: Annotated[float, Field(gt=0.0, le=1000.0)] = al.CONTROL_HZ  # the robot's rate
     auto_request: bool = False  # request a takeover whenever the preview is aligned (operators without buttons)
     arm_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # rad; as the robot's takeover tolerance
