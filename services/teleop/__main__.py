@@ -62,7 +62,7 @@ def expert_trajectory(s: TeleopSettings) -> ExpertTrajectory:
         raise SystemExit(f"expert_episode: {s.expert_episode} is not in {s.expert_store} "
                          f"(episodes: {store.episode_indices()[:20]})")
     actions = np.asarray(store.load(s.expert_episode).action, np.float64)
-    dt = 1.0 / float(store.info.get("fps", al.CONTROL_HZ))  # the episode's step interval
+    dt = 1.0 / float(store.info.get("fps", al.CONTROL_HZ)) / s.synthetic_speed  # the episode's step interval
     n = int(round(s.synthetic_still_s / dt))  # still at the first pose (to take over), and at the last (to settle)
     return ExpertTrajectory.from_actions(np.vstack([np.repeat(actions[:1], n, axis=0), actions,
                                                     np.repeat(actions[-1:], n, axis=0)]), dt)

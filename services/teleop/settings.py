@@ -32,6 +32,7 @@ class TeleopSettings(BaseSettings):
     synthetic_seed: int = 0
     expert_store: Path | None = None  # an EpisodeStore holding expert episodes (source R)
     expert_episode: Annotated[int, Field(ge=0)] = 0  # the index in it
+    synthetic_speed: Annotated[float, Field(gt=0.0, le=4.0)] = 1.0  # replay speed (< 1: a slower operator)
     synthetic_still_s: Annotated[float, Field(ge=0.0, le=30.0)] = 1.0  # the operator holds the first pose this
     # long before the demonstration (time to take over: motion during the preview is not the robot's) and the
     # last one after it (the robot, a few ticks behind through the filter, settles)
