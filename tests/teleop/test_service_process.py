@@ -1,11 +1,13 @@
 """The teleop service as an OS process on a real router with the robot_sim service (FakeRobot backend): the
 synthetic operator takes over and the robot executes its commands with no per-tick change above the safety rate
-limit; release over HTTP hands control back; a rejection's reason reaches /healthz; killing teleop while it holds
+limit; a takeover from a (stand-in) policy mid-run and the release back to it; release over HTTP hands control
+back and the intervention is recorded; a rejection's reason reaches /healthz; killing teleop while it holds
 the robot leads to hold, then safe stop (the robot's watchdog); SIGTERM releases the robot and exits 0."""
 
 from __future__ import annotations
 
 import signal
+import threading
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ import pytest
 from shared import action_layout as al
 from shared.bus import Publisher
 from shared.episodes import EpisodeStore
-from shared.messages import TakeoverEvent
+from shared.messages import ActionChunk, TakeoverEvent
 from tests.conftest import eventually, spawn, stop, wait_line
 from tests.robot_sim.bus_client import KEYS
 from tests.teleop.loop_rig import ROBOT, http, make_expert_store, per_tick_steps, running_loop
@@ -66,6 +68,57 @@ def test_release_over_http_hands_control_back_and_the_intervention_is_recorded(e
                            "one DAgger episode")
         ep = store.load(0)
         assert ep.meta["intervention"] and ep.meta["operator_id"] == "operator0" and len(ep) >= 30
+
+
+class Policy:
+    """A stand-in policy: every 0.3 s a 50-step chunk from the newest observation, the left shoulder swaying
+    0.05 rad about REST (the robot moves; the operator's preview stays within the takeover tolerance)."""
+
+    def __init__(self, session, col):
+        self.col, self.stop = col, threading.Event()
+        self.pub = Publisher(session, KEYS.robot_chunk(ROBOT), ActionChunk)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        seq = 0
+        while not self.stop.wait(0.3):
+            with self.col.lock:
+                obs = self.col.obs[-1]
+            t = (obs.header.seq + 1 + np.arange(50)) * al.CONTROL_DT
+            actions = np.tile(al.REST, (50, 1))
+            actions[:, al.LEFT_ARM.start + 1] += 0.05 * np.sin(2 * np.pi * 0.3 * t)
+            seq += 1
+            self.pub.put(ActionChunk.create(seq=seq, source="test-policy", robot_id=ROBOT, obs_seq=obs.header.seq,
+                                            obs_stamp_ns=obs.header.stamp_ns, actions=actions))
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.pub.close()
+
+
+def test_a_takeover_mid_policy_and_the_release_hands_control_back_to_the_policy(expert_store):
+    policies = []
+
+    def policy_drives(session, col):
+        policies.append(Policy(session, col))
+        col.wait(lambda c: c.status and c.status[-1].mode == "policy", 10.0, "the policy driving")
+
+    try:
+        with running_loop(*synthetic(expert_store, "--retry-after-s", "60"), before_teleop=policy_drives) as loop:
+            engaged(loop)
+            loop.col.wait(lambda c: c.status[-1].counters["chunks_ignored_teleop"] > 0, 5.0, "chunks ignored")
+            with loop.col.lock:
+                steps = per_tick_steps(list(loop.col.obs))  # policy, the switch, teleop
+            assert np.all(steps <= RATE_LIMIT + 1e-5)
+            assert http(loop.url + "/v1/release", "POST")[0] == 202
+            loop.col.wait(lambda c: c.status[-1].mode == "policy" and c.status[-1].counters["takeover_released"]
+                          == 1, 5.0, "the policy driving again")
+            assert loop.col.status[-1].counters["safety_rate_limited"] == 0
+    finally:
+        for p in policies:
+            p.close()
 
 
 def test_a_rejected_request_reports_the_reason(expert_store):
