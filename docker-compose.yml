@@ -25,7 +25,7 @@ services:
     build: {context: ., args: {EXTRAS: inference}}
     command: python -m services.inference --host 0.0.0.0 --port 8000
     environment: {<<: *bus}
-    ports: ["127.0.0.1:8000:8000"]
+    ports: ["127.0.0.1:8000:8000", "127.0.0.1:8001:8001"]  # HTTP, openpi websocket
     volumes: ["./runs:/app/runs"]
     depends_on: [router]
 
@@ -38,8 +38,7 @@ services:
     depends_on: [router]
 
   teleop:
-    # fastapi / uvicorn come with robot_sim's extra until pyproject's teleop extra lists them
-    build: {context: ., args: {EXTRAS: "teleop,robot_sim"}}
+    build: {context: ., args: {EXTRAS: teleop}}
     command: python -m services.teleop --host 0.0.0.0 --port 8030
     # headset apps connect to ws://127.0.0.1:8030/v1/teleop/ws; EW2D_TELEOP_SOURCE: zenoh for OperatorInput on the bus
     environment: {<<: *bus, EW2D_TELEOP_ROBOT_ID: robot0, EW2D_TELEOP_SOURCE: bridge}
