@@ -15,6 +15,8 @@ from typing import Callable, TypeVar
 
 import pytest
 
+from shared.bus import BusSettings, EmbeddedRouter, open_session
+
 REPO = Path(__file__).resolve().parents[1]
 T = TypeVar("T")
 
@@ -114,3 +116,22 @@ def stop(proc: subprocess.Popen, timeout: float = 5.0) -> int:
 @pytest.fixture
 def port() -> int:
     return free_port()
+
+
+@pytest.fixture
+def two_sessions():
+    """Two client sessions on an embedded router of their own (in this process, on a free port)."""
+    port = free_port()
+    with EmbeddedRouter([f"tcp/127.0.0.1:{port}"]):
+        s = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
+        with open_session(s) as a, open_session(s) as b:
+            yield a, b
+
+
+def imported_top_level(package: str, modules: list[str], names: tuple[str, ...]) -> list[str]:
+    """Which of ``names`` (top-level packages) a fresh interpreter has loaded after importing every module of
+    ``package``."""
+    code = (f"import sys, {package}\n" + "".join(f"import {package}.{m}\n" for m in modules)
+            + f"print(','.join(sorted({{m.split('.')[0] for m in sys.modules}} & set({names!r}))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    return [n for n in out.stdout.strip().split(",") if n]

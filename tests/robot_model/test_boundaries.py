@@ -4,23 +4,17 @@ pulls in numpy, pinocchio and ``shared`` only; no simulator, no learning framewo
 from __future__ import annotations
 
 import ast
-import subprocess
 import sys
 
-from tests.conftest import REPO
+from tests.conftest import REPO, imported_top_level
 
 FORBIDDEN = ("services", "training", "mujoco", "torch", "fastapi", "uvicorn", "kornia", "zenoh", "robot_runtime")
 MODULES = sorted(p.stem for p in (REPO / "robot_model").glob("*.py") if p.stem != "__init__")
 
 
 def test_importing_every_module_pulls_in_no_simulator_service_or_heavy_framework():
-    code = (
-        "import sys, robot_model\n"
-        + "".join(f"import robot_model.{m}\n" for m in MODULES)
-        + f"print(','.join(sorted({{m.split('.')[0] for m in sys.modules}} & set({FORBIDDEN!r}))))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "", f"robot_model imported {out.stdout.strip()}"
+    loaded = imported_top_level("robot_model", MODULES, FORBIDDEN)
+    assert loaded == [], f"robot_model imported {loaded}"
     assert {"figures", "kinematics"} <= set(MODULES)
 
 

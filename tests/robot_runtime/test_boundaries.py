@@ -4,23 +4,16 @@ simulator, no service package and no heavy framework; and it never names ``servi
 from __future__ import annotations
 
 import ast
-import subprocess
-import sys
 
-from tests.conftest import REPO
+from tests.conftest import REPO, imported_top_level
 
 FORBIDDEN = ("services", "mujoco", "torch", "fastapi", "uvicorn", "kornia", "pinocchio")
 MODULES = sorted(p.stem for p in (REPO / "robot_runtime").glob("*.py") if p.stem != "__init__")
 
 
 def test_importing_every_module_pulls_in_no_service_simulator_or_heavy_framework():
-    code = (
-        "import sys, robot_runtime\n"
-        + "".join(f"import robot_runtime.{m}\n" for m in MODULES)
-        + f"print(','.join(sorted({{m.split('.')[0] for m in sys.modules}} & set({FORBIDDEN!r}))))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "", f"robot_runtime imported {out.stdout.strip()}"
+    loaded = imported_top_level("robot_runtime", MODULES, FORBIDDEN)
+    assert loaded == [], f"robot_runtime imported {loaded}"
     assert {"node", "runtime", "episode", "executor"} <= set(MODULES)
 
 

@@ -5,19 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.bus import BusSettings, EmbeddedRouter, LatestSubscriber, Publisher, open_session
+from shared.bus import LatestSubscriber, Publisher
 from shared.keys import Keys
 from shared.messages import JointCommand, Observation
-from tests.conftest import eventually, free_port
-
-
-@pytest.fixture
-def two_sessions():
-    port = free_port()
-    with EmbeddedRouter([f"tcp/127.0.0.1:{port}"]):
-        s = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
-        with open_session(s) as a, open_session(s) as b:
-            yield a, b
+from tests.conftest import eventually
 
 
 def _cmd(robot: str, seq: int) -> JointCommand:

@@ -11,7 +11,7 @@ from services.teleop.hygiene import InputHygiene
 from services.teleop.retarget import RetargetConfig, Retargeter
 from services.teleop.session import SessionConfig, TakeoverSession, misalignment
 from shared import action_layout as al
-from tests.teleop.helpers import MS, ManualClock, packet, side
+from tests.teleop.helpers import ManualClock, packet, side
 
 TICK_MS = 1000.0 / 30.0
 Q_ARM = np.array([0.0, 1.2, -1.0, 0.0, 0.6, 0.0])
@@ -170,9 +170,9 @@ def test_the_engage_button_requests_on_its_rising_edge():
 
 def test_hold_resends_the_last_safe_command_then_tracking_loss_releases_the_robot():
     rig = Rig()
-    last = rig.engage().command
+    rig.engage()
     for _ in range(3):
-        last = rig.tick(dx=0.002).command
+        rig.tick(dx=0.002)
     held, states = [], []
     for _ in range(10):  # 0.33 s: bridged, then past the gap budget (hold), before the release
         held.append(rig.tick(send=False))

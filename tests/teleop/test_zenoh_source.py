@@ -8,22 +8,13 @@ import numpy as np
 import pytest
 
 from services.teleop.zenoh_source import ZenohSource, publish_packet
-from shared.bus import BusSettings, EmbeddedRouter, Publisher, open_session
+from shared.bus import Publisher
 from shared.keys import Keys
 from shared.messages import HandInput, OperatorInput
-from tests.conftest import eventually, free_port
+from tests.conftest import eventually
 from tests.teleop.helpers import MS, T0, packet, side
 
 KEYS = Keys()
-
-
-@pytest.fixture
-def sessions():
-    port = free_port()
-    with EmbeddedRouter([f"tcp/127.0.0.1:{port}"]):
-        s = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
-        with open_session(s) as a, open_session(s) as b:
-            yield a, b
 
 
 def routed(pub: Publisher, source: ZenohSource) -> int:
@@ -42,8 +33,8 @@ def gather(source: ZenohSource, last_seq: int, what: str) -> list:
     return got
 
 
-def test_published_packets_arrive_with_seq_device_time_stream_and_arrival_time(sessions):
-    a, b = sessions
+def test_published_packets_arrive_with_seq_device_time_stream_and_arrival_time(two_sessions):
+    a, b = two_sessions
     ticks = iter(range(T0, T0 + 10**12, MS))
     with ZenohSource(b, KEYS, "op1", clock=lambda: next(ticks)) as source, \
             Publisher(a, KEYS.teleop_input("op1"), OperatorInput, drop_when_congested=False) as pub:
@@ -62,8 +53,8 @@ def test_published_packets_arrive_with_seq_device_time_stream_and_arrival_time(s
         assert source.stats()["received"] == source.stats()["delivered"] == warm + 3
 
 
-def test_bad_samples_and_another_operators_messages_are_counted_not_delivered(sessions):
-    a, b = sessions
+def test_bad_samples_and_another_operators_messages_are_counted_not_delivered(two_sessions):
+    a, b = two_sessions
     with ZenohSource(b, KEYS, "op1") as source, Publisher(a, KEYS.teleop_input("op1"), OperatorInput) as pub:
         warm = routed(pub, source)
         a.put(KEYS.teleop_input("op1"), b"\x92\x01\x02")  # a msgpack list, not a message
@@ -76,8 +67,8 @@ def test_bad_samples_and_another_operators_messages_are_counted_not_delivered(se
         assert "op2" in s["last_error"]
 
 
-def test_the_queue_is_bounded_and_latest_keeps_only_the_newest(sessions):
-    a, b = sessions
+def test_the_queue_is_bounded_and_latest_keeps_only_the_newest(two_sessions):
+    a, b = two_sessions
     with ZenohSource(b, KEYS, "op1", capacity=4) as source, \
             Publisher(a, KEYS.teleop_input("op1"), OperatorInput, drop_when_congested=False) as pub:
         warm = routed(pub, source)
