@@ -52,8 +52,10 @@ def test_bad_payload_on_a_latest_stream_is_counted_and_the_next_one_delivered(tw
     latest.take()
     a.put(key, b"\x92\x01\x02")  # a msgpack list, not a message
     pub.put(_cmd("r0", 1))
-    eventually(lambda: latest.stats.rejected == 1 and latest.take(timeout=0.05), 10.0, "the rejection, then seq 1")
-    assert latest.peek(key)[0].header.seq == 1
+    # late copies of the warm-up message (seq 0) may still arrive: wait for seq 1 itself
+    eventually(lambda: latest.stats.rejected == 1 and (latest.peek(key) or (None,))[0].header.seq == 1, 10.0,
+               "the rejection, then seq 1")
+    assert latest.take(timeout=1.0)[0].header.seq == 1
     assert "top level must be a map" in latest.stats.last_error
 
 

@@ -92,7 +92,9 @@ class Policy:
             self.pub.put(ActionChunk.create(seq=seq, source="test-policy", robot_id=ROBOT, obs_seq=obs.header.seq,
                                             obs_stamp_ns=obs.header.stamp_ns, actions=actions))
 
-    def close(self) -> None:
+    def close(self) -> None:  # idempotent; must run before the session closes
+        if self.stop.is_set():
+            return
         self.stop.set()
         self.thread.join(5)
         self.pub.close()
@@ -116,6 +118,8 @@ def test_a_takeover_mid_policy_and_the_release_hands_control_back_to_the_policy(
             loop.col.wait(lambda c: c.status[-1].mode == "policy" and c.status[-1].counters["takeover_released"]
                           == 1, 5.0, "the policy driving again")
             assert loop.col.status[-1].counters["safety_rate_limited"] == 0
+            for p in policies:  # stop publishing while the session is still open
+                p.close()
     finally:
         for p in policies:
             p.close()
