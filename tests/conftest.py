@@ -100,6 +100,17 @@ def wait_line(proc: subprocess.Popen, marker: str, timeout: float = 60.0) -> str
             return line
 
 
+def start_router(port: int, timeout: float = 30.0) -> subprocess.Popen:
+    """``python -m shared.bus`` listening on 127.0.0.1:``port``, returned once it printed READY."""
+    proc = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")
+    try:
+        wait_line(proc, "READY", timeout)
+    except Exception:
+        stop(proc)
+        raise
+    return proc
+
+
 def stop(proc: subprocess.Popen, timeout: float = 5.0) -> int:
     """SIGTERM, then SIGKILL after ``timeout`` s; returns the exit code."""
     if proc.poll() is None:

@@ -12,14 +12,8 @@ import httpx
 from shared.bus import BusSettings, Publisher, Subscriber, open_session
 from shared.keys import Keys
 from shared.messages import ActionChunk, Observation
-from tests.conftest import eventually, free_port, router_env, spawn, stop, wait_line
+from tests.conftest import eventually, free_port, router_env, spawn, start_router, stop, wait_line
 from tests.inference.helpers import make_obs
-
-
-def _router(port: int):
-    proc = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")
-    wait_line(proc, "READY")
-    return proc
 
 
 def _chunks_flow(bus_port: int, robot_id: str, timeout: float = 30.0) -> ActionChunk:
@@ -48,14 +42,14 @@ def test_http_first_router_later_then_router_restart():
             assert http.get("/healthz").json()["bus"] == "connecting"
             time.sleep(5.0)  # the scenario under test: the router appears 5 s after the service
             assert http.get("/healthz").json()["bus"] == "connecting" and server.poll() is None
-            router = _router(bus_port)
+            router = start_router(bus_port)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connected", 20, "server joins the router")
             first = _chunks_flow(bus_port, "late")
             assert first.actions.shape == (50, 24)
 
             stop(router)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connecting", 20, "router loss is reported")
-            router = _router(bus_port)
+            router = start_router(bus_port)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connected", 20, "rejoins the new router")
             again = _chunks_flow(bus_port, "late")
             assert again.actions.shape == (50, 24)

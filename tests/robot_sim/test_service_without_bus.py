@@ -8,17 +8,11 @@ import time
 
 import httpx
 
-from tests.conftest import eventually, free_port, router_env, spawn, stop, wait_line
+from tests.conftest import eventually, free_port, router_env, spawn, start_router, stop, wait_line
 from tests.robot_sim.bus_client import client
 
 FLAGS = ("--robot-id", "nobus", "--cameras", "top", "--image-height", "24", "--image-width", "32",
          "--status-hz", "30")
-
-
-def _router(port: int):
-    proc = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")
-    wait_line(proc, "READY")
-    return proc
 
 
 def _observations_flow(endpoint: str) -> None:
@@ -40,7 +34,7 @@ def test_serves_http_without_a_router_and_joins_it_later():
             r = http.get("/v1/status")
             assert r.status_code == 503 and r.json()["detail"].startswith("status:")
             time.sleep(5.0)  # the scenario under test: the router appears 5 s after the service
-            router = _router(bus_port)
+            router = start_router(bus_port)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connected", 20, "robot_sim joins the router")
             _observations_flow(endpoint)
             st = eventually(lambda: http.get("/v1/status").json(), 10, "a RobotStatus over HTTP")
@@ -49,7 +43,7 @@ def test_serves_http_without_a_router_and_joins_it_later():
 
             stop(router)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connecting", 20, "router loss reported")
-            router = _router(bus_port)
+            router = start_router(bus_port)
             eventually(lambda: http.get("/healthz").json()["bus"] == "connected", 20, "rejoins the new router")
             _observations_flow(endpoint)
         assert proc.poll() is None

@@ -10,13 +10,7 @@ import numpy as np
 from shared.bus import BusConnection, BusSettings, Publisher, Subscriber, alive_services, open_session
 from shared.keys import Keys
 from shared.messages import JointCommand
-from tests.conftest import eventually, free_port, spawn, stop, wait_line
-
-
-def _router(port: int):
-    proc = spawn("shared.bus", "--listen", f"tcp/127.0.0.1:{port}")
-    wait_line(proc, "READY")
-    return proc
+from tests.conftest import eventually, free_port, start_router, stop
 
 
 def test_connects_when_the_router_appears_and_survives_its_restart():
@@ -33,7 +27,7 @@ def test_connects_when_the_router_appears_and_survives_its_restart():
                        backoff_max_s=0.5) as bus:
         eventually(lambda: bus.attempts >= 2, 10, "retries while no router listens")
         assert bus.state == "connecting" and bus.session is None and "Unable to connect" in bus.last_error
-        router = _router(port)
+        router = start_router(port)
         try:
             eventually(lambda: bus.state == "connected", 15, "connected once the router is up")
             with open_session(settings) as other:
@@ -44,7 +38,7 @@ def test_connects_when_the_router_appears_and_survives_its_restart():
         finally:
             stop(router)
         eventually(lambda: bus.state == "connecting", 15, "connecting again while the router is down")
-        router = _router(port)
+        router = start_router(port)
         try:
             eventually(lambda: bus.state == "connected", 20, "reconnected after the router restart")
             seen.clear()
