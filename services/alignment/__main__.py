@@ -1,4 +1,8 @@
-"""``python -m services.alignment [--host H] [--port P] [--checkpoint PATH_OR_NAME,...] [--device D]``.
+"""``python -m services.alignment [--host H] [--port P] [--checkpoint PATH_OR_NAME,...|none] [--device D]``.
+
+With no ``--checkpoint`` it serves the shipped ``models/geoformer-default.safetensors`` (``settings.py``); when
+that file is absent it warns and serves no model (POST routes answer 503). A named checkpoint that is missing
+is an error (exit 1).
 
 Serves GeoFormer over HTTP (see ``app.py`` for the routes). Flags override ``EW2D_ALIGN_*`` env vars (``--help``
 lists them; ``--checkpoint`` takes a comma-separated list). Prints ``READY http://HOST:PORT`` once the socket
@@ -14,7 +18,7 @@ import sys
 import torch
 
 from services.alignment.app import create_app
-from services.alignment.engine import AlignmentEngine
+from services.alignment.engine import DEFAULT_MODEL, AlignmentEngine
 from services.alignment.settings import AlignmentSettings
 from services.kit import serve_http
 from shared.bus import BusConnection
@@ -33,9 +37,14 @@ def run(s: AlignmentSettings) -> int:
         torch.set_num_threads(s.torch_threads)
     engine = AlignmentEngine(s.device, s.fused, s.model_dir, s.max_image_side, s.max_batch)
     for spec in s.checkpoint:
-        log.info("loaded model %s on %s", engine.load(spec), engine.device)
-    if not s.checkpoint:
-        log.warning("no --checkpoint: serving no model (POST routes answer 503 until restarted with one)")
+        try:
+            log.info("loaded model %s on %s", engine.load(spec), engine.device)
+        except FileNotFoundError as e:
+            if spec != DEFAULT_MODEL:
+                raise
+            log.warning("the default model is missing (%s): not served", e)
+    if not engine.models:
+        log.warning("no model loaded: POST routes answer 503 until restarted with --checkpoint")
     with contextlib.ExitStack() as stack:
         bus = stack.enter_context(BusConnection(service="alignment", instance=s.instance)) if s.zenoh else None
         app = create_app(engine, api_key=s.api_key, max_body_bytes=s.max_body_bytes, jpeg_quality=s.jpeg_quality,

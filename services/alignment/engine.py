@@ -6,6 +6,7 @@ Errors are ``RequestError(status, field, problem)``; the HTTP adapter turns them
 
 from __future__ import annotations
 
+import hashlib
 import threading
 import time
 from dataclasses import dataclass, field
@@ -20,6 +21,8 @@ from training.device import select_device
 from training.geoformer.aligner import Aligner
 from training.geoformer.warp import pixel_matrices, support_mask
 
+DEFAULT_MODEL = "geoformer-default"  # the model that ships: <repo>/models/geoformer-default.safetensors
+REPO_MODELS = Path(__file__).resolve().parents[2] / "models"  # found from this package, not the current directory
 IMAGE_TYPES = ("application/octet-stream", "")
 CONVENTION = ("pixel coordinates of the input image (x right, y down, pixel centres at integers); OpenCV forward "
               "maps: cv2.warpPerspective(robot, robot_to_ego, (w, h)) renders the robot view in the ego frame, "
@@ -32,23 +35,43 @@ class RequestError(Exception):
         self.status, self.field, self.problem = status, field_name, problem
 
 
+# what /v1/models lifts out of a checkpoint's free-form meta (first key present wins); the full meta is there too
+DESCRIBED_META = {"config_name": ("config_name", "config"), "training_data": ("training_data", "data"),
+                  "iterations": ("iterations", "step"), "heldout_psnr": ("heldout_psnr", "held_out_psnr"),
+                  "command": ("command",)}
+
+
+def file_digest(path: Path) -> tuple[int, str]:
+    """(size in bytes, sha256 hex) of a file, read in 1 MiB blocks."""
+    h, size = hashlib.sha256(), 0
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+            size += len(block)
+    return size, h.hexdigest()
+
+
 @dataclass
 class Served:
     model_id: str
     path: str
     aligner: Aligner
+    size_bytes: int = 0
+    sha256: str = ""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def describe(self) -> dict:
-        cfg = self.aligner.cfg
-        return {"id": self.model_id, "path": self.path, "input_size": [cfg.height, cfg.width],
-                "num_steps": cfg.num_steps, "exp_terms": cfg.exp_terms, "device": str(self.aligner.device),
+        cfg, meta = self.aligner.cfg, self.aligner.meta
+        lifted = {k: next((meta[n] for n in names if n in meta), None) for k, names in DESCRIBED_META.items()}
+        return {"id": self.model_id, "path": self.path, "size_bytes": self.size_bytes, "sha256": self.sha256,
+                **lifted, "input_size": [cfg.height, cfg.width], "num_steps": cfg.num_steps,
+                "exp_terms": cfg.exp_terms, "device": str(self.aligner.device),
                 "fused": self.aligner.engine is not None, "reference_tasks": sorted(self.aligner.references),
-                "meta": self.aligner.meta}
+                "meta": meta}
 
 
 class AlignmentEngine:
-    def __init__(self, device: str = "auto", fused: bool = True, model_dir: Path = Path("models"),
+    def __init__(self, device: str = "auto", fused: bool = True, model_dir: Path = REPO_MODELS,
                  max_image_side: int = 4096, max_batch: int = 16):
         self.device, self.fused, self.model_dir = select_device(device), fused, Path(model_dir)
         self.max_image_side, self.max_batch = max_image_side, max_batch
@@ -66,12 +89,15 @@ class AlignmentEngine:
     def load(self, spec: str) -> str:
         path = self.resolve(spec)
         model_id = path.stem
-        self.models[model_id] = Served(model_id, str(path), Aligner.from_checkpoint(path, self.device, self.fused))
+        size, digest = file_digest(path)
+        aligner = Aligner.from_checkpoint(path, self.device, self.fused)
+        self.models[model_id] = Served(model_id, str(path.resolve()), aligner, size, digest)
         return model_id
 
     def get(self, model_id: str | None) -> Served:
         if not self.models:
-            raise RequestError(503, "model", "no model loaded (start the service with --checkpoint)")
+            raise RequestError(503, "model", "no model loaded (the default models/geoformer-default.safetensors is "
+                               "absent: start the service with --checkpoint)")
         if model_id in (None, ""):
             return next(iter(self.models.values()))
         if model_id not in self.models:

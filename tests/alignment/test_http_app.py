@@ -30,13 +30,14 @@ def post(client, route, files, data=None):
     return client.post(route, files=files, data=data or {})
 
 
-def test_health_and_models(client):
+def test_health_and_models(client, ckpt_path):
     health = client.get("/healthz").json()
     assert health == {"status": "ok", "models": ["tiny-geo"], "device": "cpu", "bus": "disabled"}
     body = client.get("/v1/models").json()
     assert body["default"] == "tiny-geo"
     (m,) = body["models"]
     assert m["input_size"] == [48, 64] and m["num_steps"] == 5 and m["reference_tasks"] == ["task0", "task1"]
+    assert m["size_bytes"] > 0 and len(m["sha256"]) == 64 and m["meta"] == {"trained": False, "seed": 0}
 
 
 def test_homography_schema_and_matrix_consistency(client):
