@@ -6,7 +6,6 @@ Errors are ``RequestError(status, field, problem)``; the HTTP adapter turns them
 
 from __future__ import annotations
 
-import hashlib
 import threading
 import time
 from dataclasses import dataclass, field
@@ -18,11 +17,11 @@ import torch
 
 from shared.images import image_header_shape
 from training.device import select_device
-from training.geoformer.aligner import Aligner
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest
 from training.geoformer.warp import pixel_matrices, support_mask
 
-DEFAULT_MODEL = "geoformer-default"  # the model that ships: <repo>/models/geoformer-default.safetensors
-REPO_MODELS = Path(__file__).resolve().parents[2] / "models"  # found from this package, not the current directory
+DEFAULT_MODEL = DEFAULT_CHECKPOINT.stem  # the model that ships: <repo>/models/geoformer-default.safetensors
+REPO_MODELS = DEFAULT_CHECKPOINT.parent
 IMAGE_TYPES = ("application/octet-stream", "")
 CONVENTION = ("pixel coordinates of the input image (x right, y down, pixel centres at integers); OpenCV forward "
               "maps: cv2.warpPerspective(robot, robot_to_ego, (w, h)) renders the robot view in the ego frame, "
@@ -39,16 +38,6 @@ class RequestError(Exception):
 DESCRIBED_META = {"config_name": ("config_name", "config"), "training_data": ("training_data", "data"),
                   "iterations": ("iterations", "step"), "heldout_psnr": ("heldout_psnr", "held_out_psnr"),
                   "command": ("command",)}
-
-
-def file_digest(path: Path) -> tuple[int, str]:
-    """(size in bytes, sha256 hex) of a file, read in 1 MiB blocks."""
-    h, size = hashlib.sha256(), 0
-    with open(path, "rb") as f:
-        while block := f.read(1 << 20):
-            h.update(block)
-            size += len(block)
-    return size, h.hexdigest()
 
 
 @dataclass

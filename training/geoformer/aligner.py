@@ -7,6 +7,7 @@ resolution. RGB uint8 arrays (H, W, 3) of any size in, RGB uint8 out.
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,19 @@ from training.device import select_device
 from training.geoformer.checkpoint import load_model
 from training.geoformer.model import FusedCascade, GeoFormer
 from training.geoformer.warp import inverse_align
+
+# the model that ships with the repository (found from this package, not the current directory)
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "geoformer-default.safetensors"
+
+
+def file_digest(path: str | Path) -> tuple[int, str]:
+    """(size in bytes, sha256 hex) of a file (a checkpoint's identity), read in 1 MiB blocks."""
+    h, size = hashlib.sha256(), 0
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+            size += len(block)
+    return size, h.hexdigest()
 
 
 class Aligner:
@@ -56,8 +70,14 @@ class Aligner:
     @staticmethod
     def apply(ego: np.ndarray, T: torch.Tensor) -> np.ndarray:
         """Paper eq. (5) on one RGB uint8 frame with a normalized T (1, 3, 3) -> aligned RGB uint8, same size."""
-        t = torch.from_numpy(ego).permute(2, 0, 1)[None].to(T.device, torch.float32)
-        out = inverse_align(t, T.to(torch.float32))[0].permute(1, 2, 0)
+        return Aligner.apply_many(ego[None], T[:1])[0]
+
+    @staticmethod
+    def apply_many(egos: np.ndarray, T: torch.Tensor) -> np.ndarray:
+        """Paper eq. (5) on a stack of same-size RGB uint8 frames (B, H, W, 3) with normalized T (B, 3, 3) -> the
+        aligned frames (B, H, W, 3) uint8; each frame comes out as ``apply`` gives it alone."""
+        t = torch.from_numpy(np.ascontiguousarray(egos)).permute(0, 3, 1, 2).to(T.device, torch.float32)
+        out = inverse_align(t, T.to(torch.float32)).permute(0, 2, 3, 1)
         return out.round().clamp(0, 255).to(torch.uint8).cpu().numpy()
 
     def align(self, ego: np.ndarray, robot) -> tuple[np.ndarray, torch.Tensor]:

@@ -1,0 +1,196 @@
+"""Align every ego frame of an episode store into a new store (stage 2 of policy training reads the result).
+
+    python -m training.geoformer.align_dataset SRC DST [--checkpoint CKPT | --url http://host:8010 [--model ID]]
+        [--camera ego] [--output-camera NAME] [--batch 8] [--device auto] [--threads N] [--robot-image PNG]
+
+Each frame of ``--camera`` becomes I_ego^align = Warp(M_T * I_ego; T^-1) (paper eq. (5) = eq. (14), Appendix A)
+at its own resolution, with T predicted by GeoFormer from the frame and the robot view (``align_sources``).
+DST gets the same episodes in the same order: metadata, actions, q/dq, stamps, instructions and the other
+cameras' frames (their files copied byte for byte). By default the aligned frames **replace** the camera's
+frames under the same name; with ``--output-camera NAME`` (another name) they are **added** as camera NAME and
+the original frames are kept. Episodes without the camera are copied unchanged. Every DST episode's meta holds
+``alignment``: source store, source episode index, camera, output camera, model id and sha256 (and url).
+
+T comes from ``--checkpoint`` (default: the shipped models/geoformer-default.safetensors) run locally, or, with
+``--url``, from a running alignment service's ``POST /v1/homography/batch`` (only homographies travel back; the
+warp is applied here). Frames go in batches of ``--batch`` within one episode, so a frame's result never
+depends on which run or batch position it had.
+
+Crash safety and resume: each episode is written by ``EpisodeWriter`` into a partial folder and appears in DST by
+one atomic rename, so a kill at any moment leaves only whole episodes. A rerun discards the partial folders,
+skips the source episodes DST already holds (read from their ``alignment`` meta) and goes on: every episode ends
+up exactly once, with the frames a clean run writes. One run per DST at a time (a lock file says so).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from shared.episodes import Episode, EpisodeFormatError, EpisodeStore
+from shared.images import EncodedImage, ImageSet, image_header_shape
+from training.device import select_device
+from training.geoformer.align_progress import Progress
+from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest
+
+WRITER_KEYS = ("num_steps", "cameras", "has_dq", "finished_ns", "source", "instruction", "task", "image_format")
+IDENTITY = ("source_store", "camera", "output_camera", "sha256")  # what a resumed run must share with DST
+
+
+def encoded_frame(ep: Episode, camera: str, t: int) -> EncodedImage:
+    """A stored frame as its file bytes (copied to DST unchanged); the header is checked, nothing is decoded."""
+    path = ep.frame_path(camera, t)
+    data, fmt = path.read_bytes(), "png" if path.suffix == ".png" else "jpeg"
+    shape = image_header_shape(data, fmt)
+    if shape is None:
+        raise EpisodeFormatError(f"unreadable frame {path}")
+    return EncodedImage(data, fmt, (shape[0], shape[1], 3), field=str(path))
+
+
+def ego_frame(enc: EncodedImage) -> Frame:
+    bgr = cv2.imdecode(np.frombuffer(enc.data, np.uint8), cv2.IMREAD_COLOR)  # as Episode.frame decodes
+    if bgr is None:
+        raise EpisodeFormatError(f"unreadable frame {enc}")
+    return Frame(enc.data, f"image/{enc.format}", cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+
+def done_episodes(dst: EpisodeStore, identity: dict) -> set[int]:
+    """Source indices DST already holds; a DST written with another model, camera or source is an error."""
+    done: set[int] = set()
+    for ep in dst:
+        a = ep.meta.get("alignment")
+        if not isinstance(a, dict) or "source_episode" not in a:
+            raise ValueError(f"DST: {ep.path} was not written by align_dataset (no 'alignment' meta)")
+        for key in IDENTITY:
+            if a.get(key) != identity[key]:
+                raise ValueError(f"DST: {ep.path} has alignment.{key}={a.get(key)!r}, this run {identity[key]!r}; "
+                                 "use a new DST")
+        if a["source_episode"] in done:
+            raise ValueError(f"DST: source episode {a['source_episode']} appears twice")
+        done.add(a["source_episode"])
+    return done
+
+
+def align_episode(ep: Episode, dst: EpisodeStore, warps, identity: dict, batch: int, jpeg_quality: int,
+                  progress: Progress) -> Path:
+    camera, out_cam = identity["camera"], identity["output_camera"]
+    aligned = camera in ep.cameras
+    if aligned and out_cam != camera and out_cam in ep.cameras:
+        raise ValueError(f"--output-camera: episode {ep.index} already has a camera {out_cam!r}")
+    meta = {k: v for k, v in ep.meta.items() if k not in WRITER_KEYS}
+    meta["alignment"] = identity | {"source_episode": ep.index, "aligned": aligned}
+    fmt = ep.meta.get("image_format", "jpeg")
+    task = ep.meta.get("task", "")
+    with dst.begin_episode(source=ep.source, instruction=ep.meta.get("instruction", ""), task=task,
+                           image_format=fmt, jpeg_quality=jpeg_quality, **meta) as writer:
+        for start in range(0, len(ep), batch):
+            steps = range(start, min(start + batch, len(ep)))
+            frames = {c: [encoded_frame(ep, c, t) for t in steps] for c in ep.cameras}
+            out = None
+            if aligned:
+                egos = [ego_frame(enc) for enc in frames[camera]]
+                out = Aligner.apply_many(np.stack([f.rgb for f in egos]), warps.warps(egos, task))
+                if out_cam == camera:
+                    del frames[camera]  # replaced
+            for j, t in enumerate(steps):
+                images: dict = {c: encs[j] for c, encs in frames.items()}
+                if out is not None:
+                    images[out_cam] = out[j]
+                writer.add_step(q=ep.q[t], action=ep.action[t], dq=None if ep.dq is None else ep.dq[t],
+                                intervention=bool(ep.intervention[t]), instruction=ep.instruction[t],
+                                stamp_ns=int(ep.stamp_ns[t]), images=ImageSet.adopt(images))
+            progress.update(len(steps))
+    return writer.committed_path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m training.geoformer.align_dataset", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("src", type=Path, help="source episode store")
+    ap.add_argument("dst", type=Path, help="destination episode store (created; resumed when it exists)")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="GeoFormer model checkpoint")
+    where.add_argument("--url", help="alignment service base URL (POST /v1/homography/batch) instead of a model")
+    ap.add_argument("--model", help="with --url: the service's model id (default: its default model)")
+    ap.add_argument("--api-key", help="with --url: the service's API key")
+    ap.add_argument("--camera", default="ego", help="camera whose frames are aligned")
+    ap.add_argument("--output-camera", help="camera name of the aligned frames (default: --camera, replacing)")
+    ap.add_argument("--batch", type=int, default=8, help="frames per forward pass (within one episode)")
+    ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (local model)")
+    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    ap.add_argument("--robot-image", type=Path, help="one robot view for every frame (default: the model's "
+                    "reference view for the episode's task)")
+    ap.add_argument("--jpeg-quality", type=int, default=95, help="quality of re-encoded aligned JPEG frames")
+    return ap
+
+
+def make_warps(args) -> LocalWarps | RemoteWarps:
+    robot_bytes = args.robot_image.read_bytes() if args.robot_image else None
+    if args.url:
+        return RemoteWarps(args.url, args.model, args.api_key, robot_bytes)
+    if not args.checkpoint.is_file():
+        raise ValueError(f"--checkpoint: no file {args.checkpoint}")
+    aligner = Aligner.from_checkpoint(args.checkpoint, select_device(args.device))
+    robot = None
+    if robot_bytes is not None:
+        bgr = cv2.imdecode(np.frombuffer(robot_bytes, np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"--robot-image: {args.robot_image} is not a decodable image")
+        robot = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return LocalWarps(aligner, args.checkpoint.stem, file_digest(args.checkpoint)[1], robot)
+
+
+def run(args) -> dict:
+    if args.batch < 1:
+        raise ValueError(f"--batch must be >= 1, got {args.batch}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    src = EpisodeStore(args.src, create=False)
+    if args.dst.resolve() == args.src.resolve():
+        raise ValueError("DST: must differ from SRC")
+    dst = EpisodeStore(args.dst, fps=src.info.get("fps", 30.0))
+    lock = open(dst.root / ".align.lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise ValueError(f"DST: another align_dataset run is writing {dst.root}") from None
+    warps = make_warps(args)
+    identity = {"source_store": str(src.root.resolve()), "camera": args.camera,
+                "output_camera": args.output_camera or args.camera} | warps.describe()
+    discarded = dst.discard_partials()  # left by a killed run: never episodes
+    done = done_episodes(dst, identity)
+    todo = [ep for ep in src if ep.index not in done]
+    t0, frames = time.perf_counter(), 0
+    with Progress(sum(len(ep) for ep in todo), len(todo)) as progress:
+        for ep in todo:
+            path = align_episode(ep, dst, warps, identity, args.batch, args.jpeg_quality, progress)
+            frames += len(ep)
+            progress.episode_done()
+            print(f"episode {ep.index} -> {path.name} ({len(ep)} frames)", flush=True)
+    lock.close()
+    return {"episodes": len(src), "written": len(todo), "skipped": len(done), "partials_discarded": discarded,
+            "frames": frames, "seconds": round(time.perf_counter() - t0, 3)} | warps.describe()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        summary = run(args)
+    except (ValueError, FileNotFoundError, EpisodeFormatError, RemoteError) as e:
+        print(f"align_dataset: error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
