@@ -24,6 +24,7 @@ import zenoh
 
 from services.kit import serve_http
 from services.teleop.app import create_app
+from services.teleop.calibration_routine import load_calibration
 from services.teleop.expert_replay import ExpertTrajectory
 from services.teleop.hygiene import InputHygiene
 from services.teleop.node import TeleopNode
@@ -44,10 +45,21 @@ SYNTHETIC_LEAD_S = 0.5
 
 
 def build_retargeter(s: TeleopSettings) -> Retargeter:
-    """The synthetic operator's geometry (tracking frame, pivot, glove) when it is the source; else identity."""
+    """The synthetic operator's geometry (tracking frame, pivot, glove) when it is the source; else the pivots of
+    ``--calibration-file`` when it exists (zero pivots until the operator runs the routine), identity frame."""
     cfg = RetargetConfig().with_dt(s.control_dt)
     if s.source != "synthetic":
-        return Retargeter(cfg)  # TODO(calibration): pivots and the tracking frame from the operator's calibration
+        pivots = {}
+        if s.calibration_file is not None and s.calibration_file.exists():
+            try:
+                pivots = load_calibration(s.calibration_file)
+            except ValueError as e:
+                raise SystemExit(f"calibration_file: {e}") from None
+            log.info("pivots from %s: %s", s.calibration_file, {k: np.round(v, 4).tolist() for k, v in pivots.items()})
+        elif s.calibration_file is not None:
+            log.warning("calibration_file %s does not exist yet: zero pivots until POST /v1/calibration",
+                        s.calibration_file)
+        return Retargeter(cfg, pivots=pivots)
     syn = get_synthetic_config(s.synthetic)
     cfg = RetargetConfig(frame=syn.geometry.robot_frame, hands={side: syn.calibration for side in al.SIDES})
     return Retargeter(cfg.with_dt(s.control_dt), pivots={side: np.asarray(syn.geometry.pivot) for side in al.SIDES})

@@ -7,8 +7,14 @@
     POST /v1/takeover          ask the robot for a takeover (202; 409 naming the phase when there is no preview
                                yet or the robot is already held); the answer arrives on the bus: poll GET
     POST /v1/release           hand the robot back (202; 409 when it is not held)
-    WS   /v1/teleop/events     a JSON frame {"type": "takeover", "phase", "last_reason", "robot_mode"} on every
-                               change, for the operator's app (a headset shows why a takeover was rejected)
+    GET  /v1/calibration       the pivot routine's state: none | running (poses so far) | done (rho, wrist centre,
+                               residual per side) | failed (error), and the calibration file
+    POST /v1/calibration       {"duration_s": 5.0, "sides": ["left", "right"]}: run the controller-pivot routine
+                               (paper eq. (21), Appendix A: keep the wrist still, turn the hand) (202; 409 while
+                               the robot is held or a routine runs; 422 naming a bad field)
+    WS   /v1/teleop/events     a JSON frame {"type": "takeover", "phase", "last_reason", "robot_mode",
+                               "calibration"} on every change, for the operator's app (a headset shows why a
+                               takeover was rejected); the bridge socket pushes the same frames
     WS   /v1/teleop/ws         the websocket input bridge (``bridge.py``), when the source is ``bridge``
 
 /v1/* and the websockets need the API key when one is set (the service kit's dependency / handshake check).
@@ -18,12 +24,14 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Callable
+from typing import Callable, Literal
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, WebSocket, WebSocketDisconnect
+from pydantic import BaseModel, ConfigDict, Field
 
 from services.kit import api_key_dependency, websocket_authorized
 from services.teleop.bridge import bridge_router
+from services.teleop.calibration_routine import DEFAULT_DURATION_S
 from services.teleop.session import HELD, ServiceState, TakeoverSession
 from services.teleop.sources import QueuedSource
 
@@ -31,8 +39,21 @@ EVENT_POLL_S = 0.05
 IDLE = {"phase": "idle", "last_reason": "", "robot_mode": ""}  # before the loop's first tick
 
 
+class CalibrationRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    duration_s: float = Field(DEFAULT_DURATION_S, ge=0.5, le=60.0)
+    sides: list[Literal["left", "right"]] = Field(default_factory=lambda: ["left", "right"], min_length=1)
+
+
 def _takeover(state: ServiceState) -> dict:
     return state.snapshot().get("takeover", dict(IDLE))
+
+
+def takeover_frame(state: ServiceState) -> dict:
+    """What the operator's app is pushed on every change (events socket, bridge socket)."""
+    t = _takeover(state)
+    return {"type": "takeover", "phase": t.get("phase", "idle"), "last_reason": t.get("last_reason", ""),
+            "robot_mode": t.get("robot_mode", ""), "calibration": t.get("calibration", {"state": "none"})}
 
 
 def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str | None = None,
@@ -69,6 +90,22 @@ def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str |
         takeover.release()
         return {"released": True, "phase": phase}
 
+    @v1.get("/calibration")
+    def calibration_state() -> dict:
+        return takeover.calibration.status()
+
+    @v1.post("/calibration", status_code=202)
+    def calibrate(body: CalibrationRequest | None = None) -> dict:
+        body = body or CalibrationRequest()
+        phase = state.phase
+        if phase in HELD:
+            raise HTTPException(409, detail=f"calibration: the robot is {phase} by this operator: release it first")
+        try:
+            takeover.calibration.start(body.duration_s, body.sides)
+        except RuntimeError as e:
+            raise HTTPException(409, detail=str(e)) from None
+        return {"started": True, "duration_s": body.duration_s, "sides": body.sides}
+
     app.include_router(v1)
 
     @app.websocket("/v1/teleop/events")
@@ -80,16 +117,15 @@ def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str |
         last = None
         try:
             while True:
-                t = _takeover(state)
-                now = (t.get("phase"), t.get("last_reason", ""), t.get("robot_mode", ""))
-                if now != last:
-                    await ws.send_text(json.dumps({"type": "takeover", "phase": now[0], "last_reason": now[1],
-                                                   "robot_mode": now[2]}))
-                    last = now
+                frame = takeover_frame(state)
+                if frame != last:
+                    await ws.send_text(json.dumps(frame))
+                    last = frame
                 await asyncio.sleep(EVENT_POLL_S)
         except (WebSocketDisconnect, RuntimeError):
             pass
 
     if bridge is not None:
-        app.include_router(bridge_router(bridge, api_key, default_operator=state.operator_id))
+        app.include_router(bridge_router(bridge, api_key, default_operator=state.operator_id,
+                                         status=lambda: takeover_frame(state)))
     return app

@@ -7,6 +7,9 @@ Auth: the service kit's API key (``Authorization: Api-Key <key>`` or ``Bearer <k
 handshake without it is refused with close code 1008 (before the upgrade: HTTP 403 to a real client). A bad
 operator id is answered with an error frame naming ``operator``, then closed with 1008. Every bad frame is answered
 with an error naming the field and the connection keeps serving; the protocol is in ``services/teleop/README.md``.
+With ``status`` (the teleop service passes its takeover frame), the bridge also pushes ``{"type": "takeover",
+"phase", "last_reason", "robot_mode", "calibration"}`` (JSON text) on every change, so a headset shows why a
+takeover was rejected or how its calibration went without a second socket.
 
 ``bridge_app(source, api_key)`` is the bridge on its own (plus ``GET /healthz`` with the sink's counters), for tests
 and for trying a headset app against it; the teleop service mounts ``bridge_router`` in its own app.
@@ -14,8 +17,10 @@ and for trying a headset app against it; the teleop service mounts ``bridge_rout
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
+from typing import Callable
 
 from fastapi import APIRouter, FastAPI, WebSocket, WebSocketDisconnect
 
@@ -27,10 +32,11 @@ from shared.kit.types import ID_RE
 
 log = logging.getLogger("ew2d.teleop.bridge")
 PATH = "/v1/teleop/ws"
+STATUS_POLL_S = 0.05
 
 
 def bridge_router(sink: PacketSink, api_key: str | None, *, path: str = PATH,
-                  default_operator: str = "headset") -> APIRouter:
+                  default_operator: str = "headset", status: Callable[[], dict] | None = None) -> APIRouter:
     """The bridge route: each connection's valid packets go to ``sink`` (stamped with ``sink.now_ns()``)."""
     router = APIRouter()
     log_bad = RateLimitedLog(log)
@@ -48,8 +54,24 @@ def bridge_router(sink: PacketSink, api_key: str | None, *, path: str = PATH,
             return
         session = BridgeSession(sink, operator)
         log.info("bridge: operator %s connected (%s)", operator, session.stream)
+        lock = asyncio.Lock()  # the receive loop's replies and the status pusher share the socket
+
+        async def send(reply: str | bytes) -> None:
+            async with lock:
+                await (ws.send_bytes(reply) if isinstance(reply, bytes) else ws.send_text(reply))
+
+        async def push_status() -> None:
+            last = None
+            while True:
+                frame = status()
+                if frame != last:
+                    await send(json.dumps(frame))
+                    last = frame
+                await asyncio.sleep(STATUS_POLL_S)
+
+        await send(session.hello())
+        pusher = asyncio.create_task(push_status()) if status is not None else None
         try:
-            await ws.send_text(session.hello())
             while True:
                 msg = await ws.receive()
                 if msg["type"] == "websocket.disconnect":
@@ -59,9 +81,12 @@ def bridge_router(sink: PacketSink, api_key: str | None, *, path: str = PATH,
                 if reply is not None:
                     if session.errors > errors:
                         log_bad(logging.WARNING, "bridge %s: bad frame: %s", operator, session.last_error)
-                    await (ws.send_bytes(reply) if isinstance(reply, bytes) else ws.send_text(reply))
-        except WebSocketDisconnect:
+                    await send(reply)
+        except (WebSocketDisconnect, RuntimeError):
             pass
+        finally:
+            if pusher is not None:
+                pusher.cancel()
         log.info("bridge: operator %s disconnected after %d packets, %d bad frames", operator, session.received,
                  session.errors)
 

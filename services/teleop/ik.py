@@ -7,11 +7,16 @@ scripted expert uses), initialised from the previous command, inside the box
     max(q_min, q_prev - qdot_max Δt) <= q <= min(q_max, q_prev + qdot_max Δt)     (joint and joint-rate limits).
 
 The residual check: a solution farther from the target than ``hold_pos_err`` / ``hold_rot_err`` is not sent as
-is. If the target is reachable without the rate box by a configuration near the previous command (within
-``max_reconfigure`` rad per joint), the arm is only behind: the rate-limited solution is sent (``rate_limited``).
-Otherwise (out of reach, or only reachable by swinging to another IK branch) the arm holds its previous command
-instead of jumping (``held``, with the reason). The upstream pose filter bounds how far the target moves per
-interval, so being behind is rare.
+is. The IK then solves without the rate box, from the solution it was heading to (the arm's *goal*: the last
+unboxed solution, or the previous command after ``reset``). If that reaches the target and stays on the same IK
+branch, the arm is only behind: it steps toward the new
+goal at the joint-rate limit (``rate_limited``). Same branch: no joint more than ``max_reconfigure`` from the old goal,
+and the straight joint path between them keeps the palm within ``max_sweep`` of the straight line between its two
+positions. Near the wrist singularity (joint 5 ~ 0) a small turn of the hand needs joints 4 and 6 to counter-rotate
+by a radian while the palm stays put: that is the same branch; an elbow or shoulder flip sweeps the palm away, and keeps chasing it on the next samples even when the goal is far
+from the command by then. Otherwise (out of reach, or only reachable by swinging to another IK branch) the arm
+holds its previous command instead of jumping (``held``, with the reason); the goal is kept, so an arm that held
+goes on once the target returns near its branch. ``reset()`` forgets the goals (at every re-anchoring).
 """
 
 from __future__ import annotations
@@ -35,11 +40,13 @@ class IKConfig:
     max_joint_rate: float = al.ARM_MAX_RATE  # rad/s per joint
     hold_pos_err: float = 0.015  # m: a residual above this holds the previous command
     hold_rot_err: float = 0.15  # rad
-    max_reconfigure: float = 0.6  # rad per joint: how far a rate-limited arm may be from the solution it heads to
+    max_reconfigure: float = 1.5  # rad per joint: how far a new unboxed solution may be from the goal it replaces
+    max_sweep: float = 0.02  # m: how far the palm may leave its straight line on the joint path between them
     solver: IKParams = field(default_factory=lambda: IKParams(max_iters=20))
+    free_solver: IKParams = field(default_factory=IKParams)  # the unboxed solve (more iterations: it may be far)
 
     def __post_init__(self):
-        for name in ("dt", "max_joint_rate", "hold_pos_err", "hold_rot_err", "max_reconfigure"):
+        for name in ("dt", "max_joint_rate", "hold_pos_err", "hold_rot_err", "max_reconfigure", "max_sweep"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
 
@@ -83,6 +90,12 @@ class DualArmIK:
     def __init__(self, config: IKConfig = IKConfig(), frame: str = "palm"):
         self.config = config
         self.kin = {side: ArmKinematics(side, frame, config.solver) for side in al.SIDES}
+        self.free_kin = {side: ArmKinematics(side, frame, config.free_solver) for side in al.SIDES}
+        self._goal: dict[str, np.ndarray | None] = {side: None for side in al.SIDES}
+
+    def reset(self) -> None:
+        """Forget the goals of both arms (the next behind-the-target solve starts from the command)."""
+        self._goal = {side: None for side in al.SIDES}
 
     def fk(self, side: str, q_arm) -> pin.SE3:
         return self.kin[side].fk(q_arm)
@@ -95,21 +108,32 @@ class DualArmIK:
             return ArmIKResult(side, q_prev, "held", np.nan, np.nan, 0, "no target: side not tracked")
         step = c.max_joint_rate * c.dt
         sol = kin.solve(target, q_prev, q_prev - step, q_prev + step)
-        if sol.converged:
-            return ArmIKResult(side, sol.q, "converged", sol.pos_err, sol.rot_err, sol.iterations)
         if self._close_enough(sol):
-            return ArmIKResult(side, sol.q, "tracking", sol.pos_err, sol.rot_err, sol.iterations)
-        free = kin.solve(target, q_prev)  # without the rate box: is the target reachable near here at all?
+            self._goal[side] = sol.q
+            return ArmIKResult(side, sol.q, "converged" if sol.converged else "tracking", sol.pos_err, sol.rot_err,
+                               sol.iterations)
+        goal = q_prev if self._goal[side] is None else self._goal[side]
+        free = self.free_kin[side].solve(target, goal)  # without the rate box: reachable on this branch?
         if self._close_enough(free):
-            swing = float(np.max(np.abs(free.q - q_prev)))
-            if swing <= c.max_reconfigure:
-                return ArmIKResult(side, sol.q, "rate_limited", sol.pos_err, sol.rot_err, sol.iterations)
-            why = (f"IK solution {swing:.3g} rad from the previous command (above {c.max_reconfigure:.3g} rad): "
-                   "would swing the arm")
+            swing, sweep = float(np.max(np.abs(free.q - goal))), self.sweep(side, goal, free.q)
+            if swing <= c.max_reconfigure and sweep <= c.max_sweep:
+                self._goal[side] = free.q
+                q = q_prev + np.clip(free.q - q_prev, -step, step)  # toward it at the joint-rate limit
+                return ArmIKResult(side, q, "rate_limited", sol.pos_err, sol.rot_err, sol.iterations)
+            why = (f"IK solution {swing:.3g} rad from the arm's goal (limit {c.max_reconfigure:.3g} rad), palm "
+                   f"sweep {sweep:.3g} m on the way (limit {c.max_sweep:.3g} m): would swing the arm")
         else:
             why = (f"IK residual {free.pos_err:.3g} m / {free.rot_err:.3g} rad above {c.hold_pos_err:.3g} m / "
                    f"{c.hold_rot_err:.3g} rad: target out of reach")
         return ArmIKResult(side, q_prev, "held", sol.pos_err, sol.rot_err, sol.iterations, why)
+
+    def sweep(self, side: str, q_from, q_to, samples: int = 8) -> float:
+        """Largest distance [m] of the palm from the straight line between its positions at ``q_from`` and
+        ``q_to`` while the joints move straight from one to the other."""
+        q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+        a, b = self.fk(side, q_from).translation, self.fk(side, q_to).translation
+        return max(float(np.linalg.norm(self.fk(side, q_from + u * (q_to - q_from)).translation - (a + u * (b - a))))
+                   for u in np.linspace(0.0, 1.0, samples + 1)[1:-1])
 
     def _close_enough(self, sol: IKSolution) -> bool:
         c = self.config

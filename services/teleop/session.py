@@ -4,7 +4,9 @@
 tracking gate) -> ``Retargeter`` -> ``Output(command, events)``; the node publishes ``command`` as a JointCommand
 on ``cmd/teleop`` and each event as a TakeoverEvent. What comes back from the robot goes in through
 ``on_observation`` (its executed command) and ``on_event`` (its decisions); ``request()`` / ``release()`` are the
-operator's wishes from HTTP (buttons ``engage`` / ``release`` in the packets do the same).
+operator's wishes from HTTP (buttons ``engage`` / ``release`` in the packets do the same). ``calibration`` runs
+the controller-pivot routine (``calibration_routine.CalibrationControl``: ``POST /v1/calibration`` or the
+``calibrate`` button) while the robot is not held; no takeover is requested while it runs.
 
 Phases (``phase``):
 
@@ -37,6 +39,7 @@ from typing import Callable, Iterable, NamedTuple
 
 import numpy as np
 
+from services.teleop.calibration_routine import CalibrationControl
 from services.teleop.hygiene import Decision, InputHygiene
 from services.teleop.packet import OperatorPacket
 from services.teleop.retarget import Retargeter
@@ -57,6 +60,7 @@ class SessionConfig:
     anchor_timeout_s: float = 0.5  # no teleop-mode observation this long after engaged: anchor at the latest one
     button_threshold: float = 0.5  # a button value at or above this is pressed
     dt: float = al.CONTROL_DT  # the robot's control period
+    calibration_file: str | None = None  # where the pivot routine's result is kept (None: memory only)
     rate_scale: float = 0.99  # engaged commands move at most rate_scale * MAX_RATE * dt per tick (the robot's
     # safety layer allows 1.0: a margin for the float32 of the message, so its limiter never has to act)
 
@@ -98,6 +102,7 @@ class TakeoverSession:
         self._sent: np.ndarray | None = None  # the last engaged command
         self._limit = config.rate_scale * al.MAX_RATE * config.dt
         self._lock = threading.Lock()
+        self.calibration = CalibrationControl(config.operator_id, clock, config.calibration_file)
 
     # ---- inputs from the robot and the operator (any thread)
     def on_observation(self, last_command, mode: str) -> None:
@@ -132,6 +137,7 @@ class TakeoverSession:
         out: list[tuple[str, str]] = []
         for kind, reason in events:
             self._robot_decided(kind, reason, now, obs_count)
+        self._calibrate(wishes, d, now)
         if d.state == "released":
             if self.phase in HELD:
                 out.append(("released", "tracking lost"))
@@ -168,7 +174,23 @@ class TakeoverSession:
         return Output(None, ())
 
     # ---- helpers
+    def _calibrate(self, wishes: list[str], d: Decision, now: float) -> None:
+        """The pivot routine (``calibration_routine``): on success the new pivots are used from the next sample,
+        and a preview is re-anchored (its filters and anchor were made with the old pivot)."""
+        if "calibrate" in wishes and not self.calibration.running:
+            self.calibration.start()
+        result = self.calibration.tick(d.packet, now, self.phase in HELD)
+        if result is None:
+            return
+        for side, cal in result.items():
+            self.retargeter.set_pivot(side, cal.rho)
+        self.counters["calibrations"] += 1
+        if self.phase == "preview":
+            self._enter("idle", now)
+
     def _should_request(self, wishes: list[str], robot: np.ndarray, now: float) -> bool:
+        if self.calibration.running:
+            return False  # the hand is turning about the wrist: not an operator ready to take over
         if "request" in wishes:
             return True
         c = self.config
@@ -214,10 +236,10 @@ class TakeoverSession:
         return Output(None, (("released", "operator"),))
 
     def _pressed(self, packet: OperatorPacket | None) -> list[str]:
-        """Rising edges of the ``engage`` / ``release`` buttons."""
+        """Rising edges of the ``engage`` / ``release`` / ``calibrate`` buttons."""
         out = []
         buttons = {} if packet is None else packet.buttons
-        for name, wish in (("engage", "request"), ("release", "release")):
+        for name, wish in (("engage", "request"), ("release", "release"), ("calibrate", "calibrate")):
             down = float(buttons.get(name, 0.0)) >= self.config.button_threshold
             if down and not self._buttons.get(name, False):
                 out.append(wish)
@@ -229,6 +251,7 @@ class TakeoverSession:
 
     def stats(self) -> dict:
         return {"phase": self.phase, "last_reason": self.last_reason, "robot_mode": self.robot_mode,
+                "calibration": self.calibration.status(),
                 **{k: int(v) for k, v in sorted(self.counters.items())}}
 
 

@@ -47,6 +47,8 @@ class TeleopSettings(BaseSettings):
     max_device_age_s: Annotated[float, Field(gt=0.0)] = 0.1
     gap_budget_s: Annotated[float, Field(gt=0.0)] = 0.1  # bridged up to this, then HOLD
     release_after_s: Annotated[float, Field(gt=0.0)] = 1.0  # HOLD this long, then release the robot
+    calibration_file: Path | None = None  # the operator's pivot calibration: loaded at start when it exists,
+    # written by the routine (POST /v1/calibration); not used by the synthetic source (it knows its own geometry)
     record: Path | None = None  # DAgger recording root (needs services.teleop.recorder)
     # HTTP: /healthz, POST /v1/takeover and /v1/release, the websocket bridge when source=bridge
     host: str = "127.0.0.1"
@@ -72,7 +74,8 @@ class TeleopSettings(BaseSettings):
         return SessionConfig(operator_id=self.operator_id, arm_tolerance=self.arm_tolerance,
                              hand_tolerance=self.hand_tolerance, auto_request=self.auto_request,
                              retry_after_s=self.retry_after_s, reply_timeout_s=self.reply_timeout_s,
-                             dt=self.control_dt)
+                             dt=self.control_dt,
+                             calibration_file=None if self.calibration_file is None else str(self.calibration_file))
 
     def hygiene_config(self) -> HygieneConfig:
         return HygieneConfig(max_arrival_age_s=self.max_arrival_age_s, max_device_age_s=self.max_device_age_s,

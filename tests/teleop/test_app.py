@@ -55,17 +55,24 @@ def test_the_events_websocket_reports_each_phase_change_with_the_reason():
         phase(state, "preview", "rejected: robot is held by operator 'x'")
         got = ws.receive_json()
         assert got == {"type": "takeover", "phase": "preview", "robot_mode": "policy",
-                       "last_reason": "rejected: robot is held by operator 'x'"}
+                       "last_reason": "rejected: robot is held by operator 'x'", "calibration": {"state": "none"}}
     with pytest.raises(WebSocketDisconnect) as e, client.websocket_connect("/v1/teleop/events") as ws:
         ws.receive_json()
     assert e.value.code == 1008
 
 
-def test_the_bridge_is_mounted_for_the_bridge_source_only():
+def test_the_bridge_is_mounted_for_the_bridge_source_only_and_pushes_the_rejection_reason():
     source = QueuedSource("bridge:op1")
-    _, _, client = make(bridge=source)
+    state, _, client = make(bridge=source)
     with client.websocket_connect("/v1/teleop/ws", headers=KEY) as ws:
         assert ws.receive_json()["type"] == "hello"
+        assert ws.receive_json()["phase"] == "idle"
+        phase(state, "preview", "rejected: left_joint2 off by 0.500 (tolerance 0.35)")
+        got = ws.receive_json()
+        assert got["type"] == "takeover" and got["last_reason"] == "rejected: left_joint2 off by 0.500 (tolerance 0.35)"
+        ws.send_json({"type": "ping", "stamp_ns": 5})  # replies and pushed frames share the socket
+        pong = ws.receive_json()
+        assert pong["type"] == "pong" and pong["stamp_ns"] == 5
     _, _, plain = make()
     with pytest.raises(WebSocketDisconnect), plain.websocket_connect("/v1/teleop/ws", headers=KEY) as ws:
         ws.receive_json()
@@ -77,3 +84,21 @@ def test_the_session_imports_no_transport_or_web_framework():
             "'torch', 'robot_runtime'}))")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_calibration_routes_validate_and_refuse_while_the_robot_is_held():
+    state, session, client = make()
+    assert client.get("/v1/calibration", headers=KEY).json()["state"] == "none"
+    r = client.post("/v1/calibration", headers=KEY, json={"duration_s": 0.1})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"][-1] == "duration_s"
+    r = client.post("/v1/calibration", headers=KEY, json={"sides": ["middle"]})
+    assert r.status_code == 422 and "sides" in r.json()["detail"][0]["loc"]
+    assert client.post("/v1/calibration", headers=KEY, json={"lefty": 1}).status_code == 422
+    phase(state, "engaged")
+    r = client.post("/v1/calibration", headers=KEY)
+    assert r.status_code == 409 and "release it first" in r.json()["detail"]
+    phase(state, "preview")
+    assert client.post("/v1/calibration", headers=KEY, json={"duration_s": 2, "sides": ["left"]}).status_code == 202
+    r = client.post("/v1/calibration", headers=KEY)
+    assert r.status_code == 409 and "already running" in r.json()["detail"]
+    assert session.calibration.running

@@ -13,7 +13,7 @@ from shared import action_layout as al
 Q_START = np.array([0.0, 1.2, -1.0, 0.0, 0.6, 0.0])  # palm ~(0.27, +-0.27, 0.24): over the table
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def ik():
     return DualArmIK(IKConfig(dt=1 / 90))
 
@@ -80,6 +80,27 @@ def test_eq8_holds_rather_than_swinging_to_a_distant_ik_branch(ik):
     turned = pin.SE3(x0.rotation @ pin.exp3(np.array([0.8, 0.0, 0.0])), x0.translation)
     r = ik.solve_arm("right", turned, Q_START)
     assert r.held and "would swing" in r.reason and np.array_equal(r.q, Q_START)
+
+
+def test_eq8_near_the_wrist_singularity_the_arm_chases_a_counter_rotation_instead_of_holding(ik):
+    """Joint 5 at 0.036 rad (wrist singular): a small turn of the hand needs joints 4 and 6 to counter-rotate by
+    ~1 rad while the palm stays put (captured from the pick_place expert). It is the same IK branch (the palm
+    sweeps 1 cm off its line on the way, limit 2 cm), so the arm steps toward it at the joint-rate limit and
+    arrives; it never holds."""
+    q0 = np.array([0.846, 1.845, -1.082, -1.072, 0.036, 0.431])
+    target = ik.fk("right", np.array([0.895, 1.869, -1.233, -0.075, 0.267, -0.629]))
+    ik.reset()
+    q, statuses = _q24(Q_START, q0), []
+    for _ in range(60):
+        res = ik.solve({"left": ik.fk("left", Q_START), "right": target}, q)
+        new = res.write_into(q.copy())
+        assert np.max(np.abs(new[al.RIGHT_ARM] - q[al.RIGHT_ARM])) <= al.ARM_MAX_RATE / 90 + 1e-12
+        q, status = new, res.arms["right"].status
+        statuses.append(status)
+        if status == "converged":
+            break
+    assert "held" not in statuses and statuses[0] == "rate_limited" and statuses[-1] == "converged"
+    assert 0.5 < ik.sweep("right", q0, q[al.RIGHT_ARM]) * 100 < 2.0  # cm
 
 
 def test_eq8_commands_stay_within_joint_limits(ik):
