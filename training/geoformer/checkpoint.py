@@ -43,8 +43,11 @@ def _read(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
 
 
 def save_model(path: str | Path, model: GeoFormer, meta: dict | None = None,
-               references: dict[str, torch.Tensor] | None = None) -> None:
-    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+               references: dict[str, torch.Tensor] | None = None, dtype: torch.dtype | None = None) -> None:
+    """``dtype`` (e.g. ``torch.float16``): store the weights in it to halve the file; ``load_model`` always
+    returns a float32 model."""
+    tensors = {f"model.{k}": (v.to(dtype) if dtype is not None and v.is_floating_point() else v)
+               for k, v in model.state_dict().items()}
     for task, img in (references or {}).items():
         if img.dtype != torch.uint8 or img.ndim != 3 or img.shape[0] != 3:
             raise ValueError(f"reference view {task!r} must be uint8 (3, H, W), got {img.dtype} {tuple(img.shape)}")
@@ -58,7 +61,7 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"
     tensors, meta = _read(path)
     cfg = GeoFormerConfig.from_json(meta["config"])
     model = GeoFormer(cfg)
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    model.load_state_dict({k[6:]: v.float() for k, v in tensors.items() if k.startswith("model.")})
     refs = {k[4:]: v for k, v in tensors.items() if k.startswith("ref.")}
     return model.to(device).eval(), json.loads(meta.get("meta", "{}")), refs
 

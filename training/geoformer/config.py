@@ -9,6 +9,9 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
+GATE_ON = ("history", "current")
+ADV_SCALE = ("none", "rms")
+
 
 @dataclass(frozen=True)
 class GeoFormerConfig:
@@ -40,6 +43,8 @@ class GeoFormerConfig:
     grad_clip: float = 5.0
     # not in the paper's table (implementation choices)
     history_size: int = 128                # composites kept for critic updates
+    gate_on: str = "history"               # the gate's s_fake: "history" composites or the "current" batch's
+    adv_scale: str = "none"                # "none" (paper) | "rms": L_adv and the gate in per-pixel units
     log_every: int = 50
     eval_every: int = 500
     checkpoint_every: int = 1000
@@ -52,6 +57,10 @@ class GeoFormerConfig:
             raise ValueError(f"warp_dim: only the 8-parameter homography is implemented, got {self.warp_dim}")
         if self.num_steps < 1 or self.exp_terms < 2:
             raise ValueError("num_steps must be >= 1 and exp_terms >= 2")
+        if self.gate_on not in GATE_ON:
+            raise ValueError(f"gate_on must be one of {GATE_ON}, got {self.gate_on!r}")
+        if self.adv_scale not in ADV_SCALE:
+            raise ValueError(f"adv_scale must be one of {ADV_SCALE}, got {self.adv_scale!r}")
         if not 0.0 <= self.coverage_min <= self.coverage_max <= 1.0:
             raise ValueError(f"coverage interval must satisfy 0 <= min <= max <= 1, got "
                              f"[{self.coverage_min}, {self.coverage_max}]")
@@ -88,6 +97,11 @@ _REGISTRY: dict[str, GeoFormerConfig] = {
     "sim-small": GeoFormerConfig(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128,
                                  lr_predictor=1e-4, lr_critic=1e-4, iterations=600, log_every=50, eval_every=100,
                                  checkpoint_every=200),
+    # the shipped recipe (docs/geoformer_study.md): sim-small with the adversarial term and the score-margin gate
+    # in per-pixel critic units and the gate read on the current composites
+    "default": GeoFormerConfig(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128,
+                               lr_predictor=1e-4, lr_critic=1e-4, gate_on="current", adv_scale="rms",
+                               iterations=300, log_every=50, eval_every=50, checkpoint_every=100),
 }
 
 

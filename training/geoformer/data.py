@@ -12,6 +12,7 @@ The only GeoFormer module that imports MuJoCo (through ``services.robot_sim``).
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from safetensors import safe_open
+from safetensors.torch import save_file
 
 from services.robot_sim.config import SimConfig
 from services.robot_sim.ego_camera import EgoCamera, render_pair
@@ -209,3 +212,44 @@ def sim_pools(cfg: GeoFormerConfig, frames: int = 32, tasks=("open_box", "pick_p
         pools[task] = TaskPool(torch.stack([to_chw_uint8(p["ego"], cfg.height, cfg.width) for p in ego]),
                                torch.stack([to_chw_uint8(p["robot"], cfg.height, cfg.width) for p in rob]))
     return pools
+
+
+# ------------------------------------------------------------------------------------------- files
+def save_pools(path: str | Path, pools: dict[str, TaskPool], meta: dict | None = None) -> None:
+    """Task pools as one safetensors file (``<task>.ego`` / ``<task>.robot`` uint8), e.g. rendered sim pools."""
+    tensors = {f"{t}.{view}": getattr(p, view).contiguous() for t, p in pools.items() for view in ("ego", "robot")}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    save_file(tensors, str(path), metadata={"meta": json.dumps(meta or {})})
+
+
+def read_pools(path: str | Path) -> dict[str, TaskPool]:
+    with safe_open(str(path), framework="pt") as f:
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    tasks = sorted({k.rsplit(".", 1)[0] for k in tensors})
+    return {t: TaskPool(tensors[f"{t}.ego"], tensors[f"{t}.robot"]) for t in tasks}
+
+
+def save_pairs(path: str | Path, pairs: list[dict]) -> None:
+    """Evaluation pairs (ego, robot, H_calib, H_pose) as one safetensors file; tasks in its metadata."""
+    tensors = {}
+    for i, p in enumerate(pairs):
+        tensors[f"{i}.ego"], tensors[f"{i}.robot"] = torch.from_numpy(p["ego"]), torch.from_numpy(p["robot"])
+        for key in ("H_calib", "H_pose"):
+            if p.get(key) is not None:
+                tensors[f"{i}.{key}"] = torch.tensor(np.asarray(p[key], np.float64))  # a copy: H_calib is shared
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in tensors.items()}, str(path),
+              metadata={"tasks": json.dumps([p["task"] for p in pairs])})
+
+
+def read_pairs(path: str | Path) -> list[dict]:
+    with safe_open(str(path), framework="pt") as f:
+        tasks = json.loads(f.metadata()["tasks"])
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    pairs = []
+    for i, task in enumerate(tasks):
+        pair = {"task": task, "T_true": None, "ego": tensors[f"{i}.ego"].numpy(), "robot": tensors[f"{i}.robot"].numpy()}
+        for key in ("H_calib", "H_pose"):
+            pair[key] = tensors[f"{i}.{key}"].numpy() if f"{i}.{key}" in tensors else None
+        pairs.append(pair)
+    return pairs

@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from kornia.geometry.conversions import normalize_homography
 from kornia.metrics import psnr, ssim
 
 from training.device import select_device
 from training.geoformer.aligner import Aligner
-from training.geoformer.baselines import OrbRansac, project_inpaint
+from training.geoformer.baselines import OrbRansac, inpaint_holes, project_inpaint
 from training.geoformer.data import sim_pairs, synthetic_pairs
 
 try:  # optional: LPIPS needs the lpips package and its AlexNet weights on disk
@@ -57,6 +58,19 @@ def image_metrics(pred: np.ndarray, ref: np.ndarray, lpips_net=None) -> dict[str
     return out
 
 
+def pose_warp(H_ego_to_robot: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
+    """The normalized robot-to-ego warp T (1, 3, 3) of a pixel homography ego -> robot (OpenCV forward)."""
+    H = torch.as_tensor(np.asarray(H_ego_to_robot, np.float64), dtype=torch.float32)[None]
+    return normalize_homography(H, size, size)
+
+
+def fill_unsupported(aligned: np.ndarray, ego: np.ndarray, T: torch.Tensor, radius: int = 5) -> np.ndarray:
+    """The aligned frame with the pixels paper eq. (5) leaves empty (no ego support) filled by ``cv2.inpaint``,
+    as the Project+Inpaint baseline fills its holes."""
+    support = Aligner.apply(np.full_like(ego, 255), T.cpu())[..., 0] > 127
+    return inpaint_holes(aligned, support, radius)
+
+
 # ------------------------------------------------------------------------------------------- evaluation
 def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=None) -> dict[str, dict]:
     """Mean metrics per method over ``pairs`` (each: ego, robot, optional T_true / H_calib)."""
@@ -68,7 +82,8 @@ def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=
         h, w = rob.shape[:2]
         outs = {"raw": ego}
         if aligner is not None:
-            outs["geoformer"] = aligner.align(ego, rob)[0]
+            outs["geoformer"], T = aligner.align(ego, rob)
+            outs["geoformer_inpaint"] = fill_unsupported(outs["geoformer"], ego, T)
         if pair.get("T_true") is not None:
             outs["ground_truth_warp"] = Aligner.apply(ego, pair["T_true"].float()[None])
         outs["orb_ransac"], ok = orb.align(ego, rob)
@@ -77,6 +92,7 @@ def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=
             outs["project_inpaint"] = project_inpaint(ego, pair["H_calib"], (h, w))
         if pair.get("H_pose") is not None:   # per-frame head pose known: the classical pipeline's upper bound
             outs["project_inpaint_true_pose"] = project_inpaint(ego, pair["H_pose"], (h, w))
+            outs["true_pose_warp"] = Aligner.apply(ego, pose_warp(pair["H_pose"], (h, w)))  # eq. (5)'s ceiling
         for name, img in outs.items():
             rows.setdefault(name, []).append(image_metrics(img, rob, lpips_net))
     table = {name: {k: float(np.mean([r[k] for r in rs])) for k in rs[0]} for name, rs in rows.items()}

@@ -28,7 +28,7 @@ from training.geoformer.data import TaskPool, get_batch, load_pools, sim_pools, 
 from training.geoformer.losses import (adversarial_loss, coverage_loss, critic_loss, displacement_loss,
                                        generator_loss, gradient_penalty, score_margin_gate)
 from training.geoformer.model import GeoFormer
-from training.geoformer.warp import composite, warp_with_mask
+from training.geoformer.warp import composite, inverse_align, warp_with_mask
 
 
 # ----------------------------------------------------------------------------------------------- history
@@ -65,6 +65,10 @@ class Trainer:
         self.gen = torch.Generator().manual_seed(cfg.seed)  # every sampling draw (CPU: same on any device)
         self.history = History(cfg.history_size)
         self.step_count = 0
+        self.best_score = float("-inf")  # of the selected checkpoint (``selection_score``)
+        # critic scores in the units the adversarial term and the gate use: raw (the paper), or per pixel: a critic
+        # with unit gradient norm (eq. (17)) changes by at most the RMS pixel difference times sqrt(3 H W)
+        self.score_unit = (3 * cfg.height * cfg.width) ** 0.5 if cfg.adv_scale == "rms" else 1.0
 
     def randn(self, *shape: int) -> torch.Tensor:
         return torch.randn(*shape, generator=self.gen).to(self.device)
@@ -85,8 +89,10 @@ class Trainer:
         for _ in range(cfg.max_critic_updates):
             fake = self.history.sample(ego.shape[0], self.gen)
             s_real, s_fake = self.critic.score(ego), self.critic.score(fake)
-            gap = float((s_real.mean() - s_fake.mean()).item())
-            if score_margin_gate(s_real, s_fake, cfg.critic_margin):
+            with torch.no_grad():  # the gate's s_fake: the history sample, or what the predictor makes now
+                s_gate = s_fake.detach() if cfg.gate_on == "history" else self.critic.score(comp.detach())
+            gap = float((s_real.mean() - s_gate.mean()).item()) / self.score_unit
+            if score_margin_gate(s_real.detach() / self.score_unit, s_gate / self.score_unit, cfg.critic_margin):
                 break
             alpha = torch.rand(ego.shape[0], generator=self.gen).to(self.device)
             penalty = gradient_penalty(self.critic, ego, fake, alpha)
@@ -98,6 +104,7 @@ class Trainer:
         # predictor: L_G = L_adv + lambda_disp L_disp + lambda_cov L_cov, gradient norm clipped
         self.critic.requires_grad_(False)
         l_adv = adversarial_loss(self.critic.score(comp))
+        l_adv = l_adv / self.score_unit
         self.critic.requires_grad_(True)
         l_disp = displacement_loss(deltas)
         l_cov = coverage_loss(mask, cfg.coverage_min, cfg.coverage_max)
@@ -114,17 +121,24 @@ class Trainer:
     # ------------------------------------------------------------------------------------------------- eval
     @torch.no_grad()
     def evaluate(self, ego: torch.Tensor, rob: torch.Tensor) -> dict[str, float]:
-        """Held-out batch, inference mode (no perturbation): critic gap real - composite, mean coverage."""
-        comp, mask, deltas = self.forward(ego, rob, perturb=False)
-        gap = self.critic.score(ego).mean() - self.critic.score(comp).mean()
+        """Unpaired held-out signals, inference mode (no perturbation): the critic gap real - composite (score
+        units), the mean coverage, and the agreement: PSNR of the aligned ego frames (paper eq. (5)) against
+        the robot frames they were drawn with, other states of the same task (what the scenes share: table,
+        fixtures, the robot at rest)."""
+        p, deltas = self.model(ego, rob)
+        T = self.model.transform(p)
+        rob_warp, mask = warp_with_mask(rob, T)
+        comp = composite(rob_warp, mask, ego)
+        gap = (self.critic.score(ego).mean() - self.critic.score(comp).mean()) / self.score_unit
+        mse = (inverse_align(ego, T) - rob).pow(2).flatten(1).mean(1).clamp_min(1e-10)
         return {"eval_gap": gap.item(), "eval_coverage": mask.mean().item(),
-                "eval_disp": displacement_loss(deltas).item()}
+                "eval_disp": displacement_loss(deltas).item(), "eval_agree": (-10 * mse.log10()).mean().item()}
 
     # ------------------------------------------------------------------------------------------- checkpoint
     def save(self, path: str | Path) -> None:
         hist = self.history.buf[:self.history.filled] if self.history.buf is not None else torch.zeros(0)
         ckpt.save_training(path, self.cfg, self.step_count, self.model, self.critic, self.opt_g, self.opt_c,
-                           hist, self.gen, extra={"history_ptr": self.history.ptr})
+                           hist, self.gen, extra={"history_ptr": self.history.ptr, "best_score": self.best_score})
 
     def load(self, path: str | Path) -> None:
         state = ckpt.load_training(path)
@@ -141,16 +155,40 @@ class Trainer:
         if hist.ndim == 4 and len(hist):
             self.history.push(hist.to(self.device))
             self.history.ptr = int(state["meta"].get("history_ptr", self.history.ptr))
+        self.best_score = float(state["meta"].get("best_score", float("-inf")))
 
 
-def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print) -> dict[str, float]:
+# ---------------------------------------------------------------------------------------------- selection
+def selection_score(signals: dict[str, float], cfg: GeoFormerConfig) -> float | None:
+    """Checkpoint selection from unpaired held-out signals only: None (not eligible) while the held-out coverage
+    is outside [c_min, c_max], else the agreement (PSNR of aligned held-out ego frames against robot frames of
+    other states of the same task). No ground-truth pair is ever read here."""
+    if not cfg.coverage_min <= signals["eval_coverage"] <= cfg.coverage_max:
+        return None
+    return signals["eval_agree"]
+
+
+def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print, on_eval=None,
+          data: str = "") -> dict[str, float]:
+    """Steps to ``iterations``; every ``eval_every`` the unpaired held-out signals of ``eval_batch`` (ego, robot
+    of the same tasks, never paired), the selected checkpoint ``geoformer-best.safetensors`` when they improve."""
     cfg, t0, last = trainer.cfg, time.perf_counter(), {}
     out.mkdir(parents=True, exist_ok=True)
+    refs = {t: p.robot[0] for t, p in trainer.pools.items()}
     with open(out / "log.jsonl", "a") as logf:
         while trainer.step_count < iterations:
             last = trainer.step()
             if trainer.step_count % cfg.eval_every == 0 or trainer.step_count == iterations:
                 last |= trainer.evaluate(*eval_batch)
+                score = selection_score(last, cfg)
+                last["selected"] = score is not None and score > trainer.best_score
+                if last["selected"]:
+                    trainer.best_score = score
+                    meta = {"step": trainer.step_count, "data": data, "selection": {
+                        k: last[k] for k in ("eval_gap", "eval_coverage", "eval_agree")}}
+                    ckpt.save_model(out / "geoformer-best.safetensors", trainer.model, meta, refs)
+                if on_eval is not None:
+                    on_eval(trainer.step_count, last)
             logf.write(json.dumps(last) + "\n")
             if trainer.step_count % cfg.log_every == 0 or trainer.step_count == iterations:
                 rate = trainer.step_count / max(time.perf_counter() - t0, 1e-9)
@@ -158,8 +196,8 @@ def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print) -
                     f" cov={last['coverage']:.3f} critic_updates={last['critic_updates']} ({rate:.2f} it/s)")
             if trainer.step_count % cfg.checkpoint_every == 0 or trainer.step_count == iterations:
                 trainer.save(out / "train_state.safetensors")
-                ckpt.save_model(out / "geoformer.safetensors", trainer.model, meta={"step": trainer.step_count},
-                                references={t: p.robot[0] for t, p in trainer.pools.items()})
+                ckpt.save_model(out / "geoformer.safetensors", trainer.model,
+                                meta={"step": trainer.step_count, "data": data}, references=refs)
     return last
 
 
@@ -170,23 +208,34 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--data", help="folder of <task>/{ego,robot}/ images")
     src.add_argument("--synthetic", action="store_true", help="synthetic task pools with known homographies")
     src.add_argument("--sim", type=int, metavar="FRAMES", help="MuJoCo task pools: FRAMES ego + robot frames per task")
+    ap.add_argument("--heldout", type=int, default=16, metavar="FRAMES",
+                    help="with --sim: held-out unpaired frames per task and view (scene seeds seed+2, seed+3)")
+    ap.add_argument("--heldout-data", help="with --data: a folder of held-out <task>/{ego,robot}/ images")
     ap.add_argument("--out", required=True)
     ap.add_argument("--iterations", type=int)
     ap.add_argument("--resume", help="training checkpoint to continue from")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
+    ap.add_argument("--threads", type=int, help="torch intra-op threads (1: bit-reproducible CPU runs)")
     args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     cfg = get_config(args.config)
     if args.synthetic:
-        pools = synthetic_pools(cfg, seed=cfg.seed)
+        pools, heldout = synthetic_pools(cfg, seed=cfg.seed), synthetic_pools(cfg, frames=8, seed=cfg.seed + 2)
+        data = "synthetic planar task pools"
     elif args.sim:
-        pools = sim_pools(cfg, frames=args.sim, seed=cfg.seed)
+        pools, heldout = sim_pools(cfg, frames=args.sim, seed=cfg.seed), sim_pools(cfg, frames=args.heldout, seed=cfg.seed + 2)
+        data = (f"MuJoCo sim, tasks {sorted(pools)}: {args.sim} ego (moving head camera, scene seeds 0..) and "
+                f"{args.sim} robot top-camera frames (other states) per task, unpaired; {args.heldout} held-out")
     else:
         pools = load_pools(args.data, cfg)
+        heldout = load_pools(args.heldout_data, cfg) if args.heldout_data else pools
+        data = f"image folders {args.data} (held-out: {args.heldout_data or 'the training pools'})"
     trainer = Trainer(cfg, pools, args.device)
     if args.resume:
         trainer.load(args.resume)
-    eval_batch = get_batch(pools, cfg.batch_size, torch.Generator().manual_seed(12345), trainer.device)
-    last = train(trainer, args.iterations or cfg.iterations, Path(args.out), eval_batch)
+    eval_batch = get_batch(heldout, 32, torch.Generator().manual_seed(12345), trainer.device)
+    last = train(trainer, args.iterations or cfg.iterations, Path(args.out), eval_batch, data=data)
     print(json.dumps(last))
     return 0
 
