@@ -79,19 +79,41 @@ def test_cascade_has_independent_predictors_and_sums_residuals():
         model(torch.rand(1, 3, 40, 64), torch.rand(1, 3, 40, 64))
 
 
-@pytest.mark.parametrize("name,batch", [("tiny", 3), ("paper", 2)])
-def test_fused_inference_equals_eager(name, batch):
+# The stated tolerance of the fused path: max |p_fused - p_eager| < 1e-4 (measured ~5e-6 at the paper config; the
+# lean warp samples within ~2e-5 of kornia's, the oneDNN conv + ReLU is bit-equal to conv then ReLU).
+FUSED_TOLERANCE = 1e-4
+
+
+@pytest.mark.parametrize("name,batch,micro", [("tiny", 3, 8), ("tiny", 5, 2), ("paper", 1, 8), ("paper", 2, 8)])
+def test_fused_inference_equals_eager(name, batch, micro):
     cfg = get_config(name)
     torch.manual_seed(1)
     eager = GeoFormer(cfg).eval()
     twin = GeoFormer(cfg).eval()
     twin.load_state_dict(eager.state_dict())
-    fused = FusedCascade(twin)
+    fused = FusedCascade(twin, micro_batch=micro)
     ego, rob = torch.rand(batch, 3, cfg.height, cfg.width), torch.rand(batch, 3, cfg.height, cfg.width)
     with torch.no_grad():
         ref = eager(ego, rob)[0]
-    assert (fused(ego, rob) - ref).abs().max().item() < 1e-4
+    assert (fused(ego, rob) - ref).abs().max().item() < FUSED_TOLERANCE
+    assert (fused(ego[:1], rob[:1]) - ref[:1]).abs().max().item() < FUSED_TOLERANCE  # the one-frame FC path
     assert ref.abs().max().item() > 1e-2  # a non-trivial output, so the comparison means something
+
+
+def test_fused_cascade_leaves_the_model_and_its_parameter_names_alone():
+    """Checkpoints keep loading: the fused form renames nothing, and the eager model it wraps still computes the
+    same (its convs only change memory format)."""
+    cfg = get_config("tiny")
+    torch.manual_seed(2)
+    model = GeoFormer(cfg).eval()
+    names = list(model.state_dict())
+    ego, rob = torch.rand(2, 3, 48, 64), torch.rand(2, 3, 48, 64)
+    with torch.no_grad():
+        before = model(ego, rob)[0]
+        fused = FusedCascade(model)
+        assert list(model.state_dict()) == names and list(GeoFormer(cfg).state_dict()) == names
+        assert torch.allclose(model(ego, rob)[0], before, atol=1e-6)
+        assert torch.allclose(fused(ego, rob), before, atol=FUSED_TOLERANCE)
 
 
 def test_odd_resolution_config_builds_and_runs():

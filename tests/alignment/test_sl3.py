@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from training.geoformer.sl3 import sl3_exp, sl3_exp_series, sl3_generator
+from training.geoformer.sl3 import sl3_exp, sl3_exp_series, sl3_exp_series_lean, sl3_generator
 
 
 def test_eq9_generator_layout_by_hand():
@@ -47,3 +47,13 @@ def test_few_terms_is_worse_and_bad_shape_rejected():
     assert (sl3_exp_series(p, 3) - sl3_exp(p)).abs().max() > 1e-3
     with pytest.raises(ValueError, match="8 components"):
         sl3_generator(torch.zeros(7))
+
+
+@pytest.mark.parametrize("terms", [2, 3, 7, 20, 21])
+def test_eq10_lean_series_is_the_same_polynomial(terms):
+    """The fused path's Paterson-Stockmeyer evaluation of eq. (10): the same K_terms-term sum, float64 to 1e-12,
+    float32 to 1e-6 (what the fused path uses)."""
+    p = torch.randn(16, 8, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) * 0.5
+    assert torch.allclose(sl3_exp_series_lean(p, terms), sl3_exp_series(p, terms), atol=1e-12)
+    assert torch.allclose(sl3_exp_series_lean(p.float(), terms), sl3_exp_series(p.float(), terms), atol=1e-6)
+    assert sl3_exp_series_lean(p[0], terms).shape == (3, 3)

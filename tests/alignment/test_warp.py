@@ -10,7 +10,10 @@ import torch
 from training.geoformer.aligner import Aligner
 from training.geoformer.data import p_zoom, synthetic_world
 from training.geoformer.sl3 import sl3_exp
-from training.geoformer.warp import composite, inverse_align, pixel_matrices, support_mask, warp, warp_with_mask
+from training.geoformer.warp import (
+    composite, inverse_align, inverse_align_lean, pixel_matrices, support_mask, support_mask_lean, warp, warp_lean,
+    warp_with_mask,
+)
 
 
 def scene(h, w, seed=0):
@@ -96,3 +99,23 @@ def test_eq5_inverse_align_undoes_opencv_homography(size):
     assert err < 4.0, err        # two bilinear resamplings of a sharp-edged scene
     assert raw > 8 * err         # the unaligned frame is far off
     assert aligned[~cv2.dilate(seen.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)].max() == 0
+
+
+def test_lean_warps_equal_the_kornia_forms():
+    """The fused path's warp, closed-form support mask and inverse alignment: kornia's results within 1e-4 (of
+    a [0, 1] image; measured ~2e-5), including a half-outside warp and a non-square image."""
+    g = torch.Generator().manual_seed(4)
+    p = torch.randn(5, 8, generator=g) * 0.15
+    p[0] = torch.tensor([1.0, 0, 0, 0, 0, 0, 0, 0])  # half the output outside the source
+    T = sl3_exp(p)
+    img = torch.rand(5, 3, 45, 70, generator=g)
+    assert (warp_lean(img, T) - warp(img, T)).abs().max() < 1e-4
+    assert (support_mask_lean(T, (45, 70)) - support_mask(T, (45, 70))).abs().max() < 1e-4
+    assert (inverse_align_lean(img, T) - inverse_align(img, T)).abs().max() < 1e-4
+    assert (warp_lean(img, T, (30, 20)) - warp(img, T, (30, 20))).abs().max() < 1e-4
+    # the one-pixel shift by hand (as eq. (2) and eq. (5) above)
+    w = 9
+    ramp = torch.arange(1.0, w + 1).expand(1, 1, 4, w).contiguous()
+    S = torch.tensor([[[1.0, 0, 2 / (w - 1)], [0, 1, 0], [0, 0, 1]]])
+    assert torch.allclose(warp_lean(ramp, S)[0, 0, 0], torch.tensor([2.0, 3, 4, 5, 6, 7, 8, 9, 0]), atol=1e-4)
+    assert torch.allclose(inverse_align_lean(ramp, S)[0, 0, 0], torch.arange(0.0, w), atol=1e-4)

@@ -16,7 +16,8 @@ import torch
 from training.device import select_device
 from training.geoformer.checkpoint import load_model
 from training.geoformer.model import FusedCascade, GeoFormer
-from training.geoformer.warp import inverse_align
+from training.geoformer.sl3 import sl3_exp_series_lean
+from training.geoformer.warp import inverse_align_lean
 
 # the model that ships with the repository (found from this package, not the current directory)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "geoformer-default.safetensors"
@@ -65,7 +66,7 @@ class Aligner:
     def homographies(self, egos: list, robots: list) -> torch.Tensor:
         """Normalized robot-to-ego warps T (B, 3, 3) for paired lists of images (any sizes)."""
         p = self.predict_p(self.to_model_batch(egos), self.to_model_batch(robots))
-        return self.model.transform(p)
+        return sl3_exp_series_lean(p, self.cfg.exp_terms) if self.engine is not None else self.model.transform(p)
 
     @staticmethod
     def apply(ego: np.ndarray, T: torch.Tensor) -> np.ndarray:
@@ -75,9 +76,10 @@ class Aligner:
     @staticmethod
     def apply_many(egos: np.ndarray, T: torch.Tensor) -> np.ndarray:
         """Paper eq. (5) on a stack of same-size RGB uint8 frames (B, H, W, 3) with normalized T (B, 3, 3) -> the
-        aligned frames (B, H, W, 3) uint8; each frame comes out as ``apply`` gives it alone."""
+        aligned frames (B, H, W, 3) uint8; each frame comes out as ``apply`` gives it alone (the lean form of
+        ``warp.inverse_align``: the same within float rounding)."""
         t = torch.from_numpy(np.ascontiguousarray(egos)).permute(0, 3, 1, 2).to(T.device, torch.float32)
-        out = inverse_align(t, T.to(torch.float32)).permute(0, 2, 3, 1)
+        out = inverse_align_lean(t, T.to(torch.float32)).permute(0, 2, 3, 1)
         return out.round().clamp(0, 255).to(torch.uint8).cpu().numpy()
 
     def align(self, ego: np.ndarray, robot) -> tuple[np.ndarray, torch.Tensor]:

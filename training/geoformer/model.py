@@ -14,8 +14,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from training.geoformer.config import GeoFormerConfig
-from training.geoformer.sl3 import sl3_exp_series
-from training.geoformer.warp import warp
+from training.geoformer.sl3 import sl3_exp_series, sl3_exp_series_lean
+from training.geoformer.warp import warp, warp_lean
 
 
 def same_size(n: int, levels: int) -> int:
@@ -34,6 +34,15 @@ def pad_odd(x: torch.Tensor) -> torch.Tensor:
 def downsample(x: torch.Tensor) -> torch.Tensor:
     """ST-GAN's image pyramid step: zero-pad odd sizes, then 2x2 average pooling."""
     return F.avg_pool2d(pad_odd(x), 2)
+
+
+def pool2x2(x: torch.Tensor) -> torch.Tensor:
+    """``downsample`` with fewer passes (inference): the mean of the four 2x2 phases, summed in place."""
+    x = pad_odd(x)
+    out = x[..., ::2, ::2] + x[..., 1::2, ::2]
+    out += x[..., ::2, 1::2]
+    out += x[..., 1::2, 1::2]
+    return out.mul_(0.25)
 
 
 def init_gaussian(module: nn.Module, std: float) -> None:
@@ -110,35 +119,52 @@ class GeoFormer(nn.Module):
         return F.interpolate(img, size=size, mode="bilinear", align_corners=False, antialias=True)
 
 
+ONEDNN_CONV_RELU = torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_convolution_pointwise_")
+
+
 class FusedCascade(nn.Module):
     """Inference-only form of a trained ``GeoFormer`` with the same outputs (within float rounding, < 1e-4).
 
     - NHWC (channels-last) convolutions; each scale's input lives in one preallocated NHWC buffer whose channels
-      are [features, pooled ego, pooled warped robot] (the order of the concatenation), so there is no ``cat``:
-      ReLU writes the conv output straight into its slot, the pooled images go into theirs;
-    - the ego half of the image pyramid is pooled once per frame and shared by all N predictors;
+      are [features, pooled ego, pooled warped robot] (the order of the concatenation), so there is no ``cat``;
+    - on CPU (oneDNN) each conv + ReLU is one fused oneDNN primitive with weights packed once into oneDNN's
+      blocked layout, writing straight into its slot of the next buffer (no output allocation, no ReLU pass);
+      elsewhere conv, then ReLU into the slot;
+    - the ego half of the image pyramid is pooled once per frame and shared by all N predictors; the warped robot
+      pyramid is pooled from dense NCHW tensors, then written into its slots;
     - buffers of odd-sized scales carry one zero row/column: TF SAME padding for the conv and ST-GAN's zero-padded
       pooling both read it, with no ``pad`` copies;
     - the FC weights are permuted once to the NHWC flatten order (the flatten is a view before the big GEMV);
-    - one batched warp per refinement step.
+    - the warp and the exponential in their lean forms (``warp.warp_lean``, ``sl3.sl3_exp_series_lean``).
+    The packed and permuted weights are copies taken here: build the cascade after the weights are final.
     Buffers are reused between calls (per batch size): one call at a time per instance (the service locks).
     """
 
-    def __init__(self, model: GeoFormer):
+    def __init__(self, model: GeoFormer, micro_batch: int = 8):
         super().__init__()
-        self.cfg = model.cfg
+        self.cfg, self.micro_batch = model.cfg, micro_batch
         self.model = model.eval()
-        self.fc_weights = []
+        self.fc_weights = []  # per predictor: the FC weight transposed, (K, fc_dim), rows in NHWC flatten order
         levels = len(self.cfg.widths)
         self.sizes = [(same_size(self.cfg.height, k), same_size(self.cfg.width, k)) for k in range(levels + 1)]
+        self.padded = [(h + h % 2, w + w % 2) for h, w in self.sizes]
         h5, w5 = self.sizes[-1]
         for pred in model.predictors:
             w = pred.fc.weight.detach()
             cin = w.shape[1] // (h5 * w5)
-            self.fc_weights.append(w.view(-1, cin, h5, w5).permute(0, 2, 3, 1).reshape(w.shape[0], -1).contiguous())
+            self.fc_weights.append(w.view(-1, cin, h5, w5).permute(2, 3, 1, 0).reshape(-1, w.shape[0]).contiguous())
             pred.convs.to(memory_format=torch.channels_last)
+        self._packed: list[list[torch.Tensor]] | None = None
         self._buffers: dict[tuple, list[torch.Tensor]] = {}
         self.eval()
+
+    def packed_weights(self) -> list[list[torch.Tensor]]:
+        """oneDNN-packed conv weights per predictor (CPU float32), made on first use."""
+        if self._packed is None:
+            self._packed = [[torch.ops.mkldnn._reorder_convolution_weight(
+                conv.weight.detach(), [1, 1], [2, 2], [1, 1], 1, [1, conv.in_channels, *self.padded[k]])
+                for k, conv in enumerate(pred.convs)] for pred in self.model.predictors]
+        return self._packed
 
     def buffers(self, batch: int, dtype: torch.dtype, device: torch.device) -> list[torch.Tensor]:
         key = (batch, dtype, device)
@@ -148,34 +174,61 @@ class FusedCascade(nn.Module):
             chans = [0, *self.cfg.widths]
             bufs = []
             for k, (h, w) in enumerate(self.sizes):
-                last = k == len(self.sizes) - 1  # read by the FC only: no conv padding
-                hp, wp = (h, w) if last else (h + h % 2, w + w % 2)
+                hp, wp = (h, w) if k == len(self.sizes) - 1 else self.padded[k]  # the last is read by the FC only
                 bufs.append(torch.zeros(batch, hp, wp, chans[k] + 6, dtype=dtype, device=device).permute(0, 3, 1, 2))
             self._buffers[key] = bufs
         return self._buffers[key]
 
-    @torch.no_grad()
-    def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
-        """Images at the model resolution (B, 3, H, W) -> p_N (B, 8), no perturbation."""
-        bufs = self.buffers(ego.shape[0], ego.dtype, ego.device)
+    def pyramid_into(self, bufs: list[torch.Tensor], img: torch.Tensor, offset: int) -> None:
+        """Write ``img`` (B, 3, H, W) and its zero-padded 2x2-pooled scales into channels offset..offset+3 of the
+        image slots of every buffer (offset 0: ego, 3: warped robot)."""
         chans = [0, *self.cfg.widths]
-        H, W = self.sizes[0]
-        bufs[0][:, 0:3, :H, :W].copy_(ego)
-        for k in range(1, len(bufs)):  # the ego pyramid, once for all predictors
+        for k, (h, w) in enumerate(self.sizes):
+            if k:
+                img = pool2x2(img)
+            c = chans[k] + offset
+            bufs[k][:, c:c + 3, :h, :w].copy_(img)
+
+    def convs_into(self, bufs: list[torch.Tensor], pred: Predictor, weights: list | None) -> None:
+        """The five conv + ReLU of one predictor, each into its slot of the next buffer."""
+        chans = [0, *self.cfg.widths]
+        for k, conv in enumerate(pred.convs, start=1):
             h, w = self.sizes[k]
-            prev = bufs[k - 1][:, chans[k - 1]:chans[k - 1] + 3]
-            bufs[k][:, chans[k]:chans[k] + 3, :h, :w].copy_(F.avg_pool2d(prev, 2))
-        p = torch.zeros(ego.shape[0], 8, dtype=ego.dtype, device=ego.device)
-        for pred, fc_w in zip(self.model.predictors, self.fc_weights):
-            bufs[0][:, 3:6, :H, :W].copy_(warp(rob, self.model.transform(p)))
-            for k, conv in enumerate(pred.convs, start=1):
-                h, w = self.sizes[k]
-                c = chans[k]
-                torch.clamp_min(conv(bufs[k - 1]), 0.0, out=bufs[k][:, :c, :h, :w])
-                prev = bufs[k - 1][:, chans[k - 1] + 3:chans[k - 1] + 6]
-                bufs[k][:, c + 3:c + 6, :h, :w].copy_(F.avg_pool2d(prev, 2))
-            top = bufs[-1]
-            flat = top.permute(0, 2, 3, 1).reshape(top.shape[0], -1)  # NHWC memory: a view, no copy
-            hidden = F.relu(F.linear(flat, fc_w, pred.fc.bias))
-            p = p + pred.head(hidden)
+            out = bufs[k][:, :chans[k], :h, :w]
+            if weights is not None:  # relu(conv(x) + 0): oneDNN's conv with a fused add and ReLU, in place
+                out.zero_()
+                torch.ops.mkldnn._convolution_pointwise_.binary(out, bufs[k - 1], weights[k - 1], conv.bias, [1, 1],
+                                                                 [2, 2], [1, 1], 1, "add", 1.0, "relu", [], "")
+            else:
+                torch.clamp_min(conv(bufs[k - 1]), 0.0, out=out)
+
+    def fc(self, top: torch.Tensor, pred: Predictor, fc_t: torch.Tensor) -> torch.Tensor:
+        """The FC + ReLU + head on the last buffer (B, C, h, w) in NHWC memory -> Delta p (B, 8). One frame: a
+        GEMV on the model's own weight (the activation flattened in NCHW order, a small copy); more: a GEMM on the
+        transposed NHWC-ordered copy (the NHWC flatten is a view)."""
+        if top.shape[0] == 1:
+            hidden = F.linear(top.reshape(1, -1), pred.fc.weight, pred.fc.bias)
+        else:
+            hidden = torch.addmm(pred.fc.bias, top.permute(0, 2, 3, 1).reshape(top.shape[0], -1), fc_t)
+        return pred.head(hidden.relu_())
+
+    @torch.inference_mode()
+    def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
+        """Images at the model resolution (B, 3, H, W) -> p_N (B, 8), no perturbation. Warp, pyramid and convs run
+        ``micro_batch`` frames at a time (their working set stays in cache); the FC runs on the whole batch."""
+        B = ego.shape[0]
+        bufs = self.buffers(B, ego.dtype, ego.device)
+        onednn = ONEDNN_CONV_RELU and ego.device.type == "cpu" and ego.dtype == torch.float32
+        packed = self.packed_weights() if onednn else [None] * len(self.model.predictors)
+        self.pyramid_into(bufs, ego.contiguous(), 0)  # the ego pyramid, once for all predictors
+        rob = rob.contiguous()
+        chunks = [slice(i, min(i + self.micro_batch, B)) for i in range(0, B, self.micro_batch)]
+        p = torch.zeros(B, 8, dtype=ego.dtype, device=ego.device)
+        for pred, fc_t, weights in zip(self.model.predictors, self.fc_weights, packed):
+            T = sl3_exp_series_lean(p, self.cfg.exp_terms)
+            for c in chunks:
+                part = [b[c] for b in bufs]
+                self.pyramid_into(part, warp_lean(rob[c], T[c]), 3)
+                self.convs_into(part, pred, weights)
+            p = p + self.fc(bufs[-1], pred, fc_t)
         return p

@@ -12,8 +12,11 @@ to robot coordinates. Because ``T`` is normalized it applies unchanged at any re
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from kornia.geometry.conversions import denormalize_homography
 from kornia.geometry.transform import homography_warp
+
+_GRIDS: dict[tuple, torch.Tensor] = {}  # homogeneous base grids by (h, w, dtype, device), for the lean warps
 
 
 def warp(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
@@ -64,3 +67,52 @@ def pixel_matrices(T: torch.Tensor, height: int, width: int) -> dict[str, torch.
     """
     sample_pix = denormalize_homography(T, (height, width), (height, width))  # output pixel -> source pixel
     return {"robot_to_ego": torch.linalg.inv(sample_pix), "ego_to_robot": sample_pix}
+
+
+# ----------------------------------------------------------------------------------- lean forms (inference)
+# The fused inference path's warps: the same sampling as ``warp`` / ``inverse_align`` (kornia), with fewer and
+# larger ops: a cached homogeneous base grid, one batched matmul and one division per grid, and the support mask
+# of eq. (13) in closed form (bilinear sampling of ones with zero padding is a product of two clamped ramps).
+# Equal to the kornia forms within float rounding (tests/alignment/test_warp.py); no autograd care, no eps guard
+# for points at infinity (a homography whose horizon crosses the image is far outside what GeoFormer predicts).
+
+def base_grid(h: int, w: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """(h * w, 3) homogeneous normalized corner-aligned coordinates (x, y, 1), row-major; cached."""
+    key = (h, w, dtype, device)
+    if key not in _GRIDS:
+        if len(_GRIDS) >= 16:
+            _GRIDS.clear()
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, dtype=dtype, device=device),
+                                torch.linspace(-1, 1, w, dtype=dtype, device=device), indexing="ij")
+        _GRIDS[key] = torch.stack([xs, ys, torch.ones_like(xs)], -1).reshape(h * w, 3)
+    return _GRIDS[key]
+
+
+def homography_grid(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(B, h, w, 2) sampling positions ``T x`` (after the homogeneous division) for ``grid_sample``."""
+    h, w = size
+    pts = base_grid(h, w, T.dtype, T.device) @ T.transpose(1, 2)  # (B, h*w, 3)
+    return (pts[..., :2] / pts[..., 2:]).view(T.shape[0], h, w, 2)
+
+
+def warp_lean(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
+    """``warp`` (paper eq. (2)) in its lean form."""
+    grid = homography_grid(T, tuple(img.shape[-2:]) if dsize is None else tuple(dsize))
+    return F.grid_sample(img, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+
+
+def support_mask_lean(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``support_mask`` (M_T of eq. (13)) in closed form: bilinear weight of the in-bounds neighbours of ``T x``,
+    clamp(min(u + 1, w - u), 0, 1) * clamp(min(v + 1, h - v), 0, 1) in pixel units (u, v). (B, 1, h, w)."""
+    h, w = size
+    g = homography_grid(T, size)
+    u, v = (g[..., 0] + 1) * (0.5 * (w - 1)), (g[..., 1] + 1) * (0.5 * (h - 1))
+    mu = torch.minimum(u + 1, w - u).clamp_(0.0, 1.0)
+    mv = torch.minimum(v + 1, h - v).clamp_(0.0, 1.0)
+    return (mu * mv).unsqueeze(1)
+
+
+def inverse_align_lean(ego: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
+    """``inverse_align`` (paper eq. (5) = eq. (14), Appendix A) in its lean form."""
+    masked = ego * support_mask_lean(T, tuple(ego.shape[-2:]))
+    return warp_lean(masked, torch.linalg.inv(T))
