@@ -3,6 +3,7 @@ MuJoCo pairs (same state from the moving ego camera and the robot's top camera).
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -11,7 +12,7 @@ from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, project_depth_inpaint
 from training.geoformer.config import get_config
 from training.geoformer.data import sim_pairs, synthetic_pairs, table_homography
-from training.geoformer.evaluate import evaluate_pairs, image_metrics, load_lpips
+from training.geoformer.evaluate import evaluate_pairs, fill_unsupported, image_metrics, load_lpips, pose_warp
 from training.geoformer.model import GeoFormer
 
 
@@ -38,7 +39,9 @@ def test_synthetic_pairs_ground_truth_and_baselines():
     torch.manual_seed(0)
     aligner = Aligner(GeoFormer(get_config("tiny")), "cpu")
     table = evaluate_pairs(pairs, aligner)
-    assert set(table) == {"raw", "geoformer", "ground_truth_warp", "orb_ransac", "project_inpaint"}
+    assert set(table) == {"raw", "geoformer", "geoformer_inpaint", "ground_truth_warp", "orb_ransac",
+                          "project_inpaint"}
+    assert table["geoformer_inpaint"]["psnr"] >= table["geoformer"]["psnr"] - 0.5  # only empty pixels change
     raw, gt = table["raw"]["psnr"], table["ground_truth_warp"]["psnr"]
     assert gt > raw + 10 and table["ground_truth_warp"]["ssim"] > 0.85  # the known T really aligns the views
     assert table["orb_ransac"]["success_rate"] == 1.0 and table["orb_ransac"]["psnr"] > raw + 5
@@ -71,3 +74,21 @@ def test_sim_pairs_same_state_two_cameras():
     assert not np.array_equal(pairs[0]["ego"], pairs[1]["ego"])  # the head moved / the scene re-randomised
     table = evaluate_pairs(pairs)
     assert table["project_inpaint_true_pose"]["psnr"] > table["raw"]["psnr"]  # the calibrated projection helps
+    assert table["true_pose_warp"]["psnr"] > table["raw"]["psnr"]             # eq. (5) with the true-pose T
+
+
+def test_fill_unsupported_changes_only_the_empty_pixels():
+    ego = np.full((40, 60, 3), 180, np.uint8)
+    T = torch.tensor([[[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]]])  # ego shrunk into the centre
+    aligned = Aligner.apply(ego, T)
+    assert (aligned[0, 0] == 0).all() and (aligned[20, 30] == 180).all()
+    filled = fill_unsupported(aligned, ego, T)
+    assert np.array_equal(filled[20, 30], aligned[20, 30]) and filled[0, 0].min() > 100
+
+
+def test_pose_warp_is_the_normalized_pixel_homography():
+    H = np.array([[1.2, 0.1, -5.0], [0.0, 1.1, 3.0], [0.0, 0.0005, 1.0]])
+    img = np.random.default_rng(0).integers(0, 255, (48, 64, 3), np.uint8)
+    ours = Aligner.apply(img, pose_warp(H, (48, 64))).astype(float)
+    ref = cv2.warpPerspective(img, H, (64, 48), flags=cv2.INTER_LINEAR).astype(float)
+    assert np.abs(ours - ref)[8:-8, 8:-8].mean() < 2.0

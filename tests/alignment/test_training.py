@@ -84,11 +84,12 @@ def test_resume_gives_the_same_next_step(tmp_path, pools):
     a = Trainer(TINY, pools)
     for _ in range(4):
         a.step()
+    a.best_score = 12.5  # the selected checkpoint's score survives a resume
     a.save(tmp_path / "state.safetensors")
     next_a = a.step()
     b = Trainer(TINY, pools)
     b.load(tmp_path / "state.safetensors")
-    assert b.step_count == 4
+    assert b.step_count == 4 and b.best_score == 12.5
     next_b = b.step()
     assert next_a == next_b
     for pa, pb in zip(a.model.parameters(), b.model.parameters()):

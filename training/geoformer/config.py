@@ -91,6 +91,11 @@ _REGISTRY: dict[str, GeoFormerConfig] = {
     "tiny": GeoFormerConfig(height=48, width=64, widths=(8, 16, 32, 32, 64), fc_dim=32, iterations=60,
                             batch_size=4, lr_predictor=2e-3, lr_critic=2e-3, history_size=32, log_every=10,
                             eval_every=30, checkpoint_every=30),
+    # the default recipe's fixes at the tiny size (tests)
+    "tiny-default": GeoFormerConfig(height=48, width=64, widths=(8, 16, 32, 32, 64), fc_dim=32, iterations=60,
+                                    batch_size=4, lr_predictor=2e-3, lr_critic=2e-3, history_size=32,
+                                    gate_on="current", adv_scale="rms", log_every=10, eval_every=10,
+                                    checkpoint_every=30),
     # the paper's architecture at the paper's resolution, with learning rates that move within a short sim run
     "sim": GeoFormerConfig(lr_predictor=1e-4, lr_critic=1e-4, iterations=2000),
     # a CPU-sized variant (half resolution, half widths): ~0.4 s/step on 2 cores instead of ~13 s

@@ -142,7 +142,7 @@ def ship(checkpoint: Path, out: Path, pairs_path: Path, command: str) -> dict:
     tmp.unlink()
     quality = {"pairs": f"{len(pairs)} held-out MuJoCo pairs (scene seeds 7000.., 240x320), same state from both "
                         "cameras", **{m: {k: round(v, 4) for k, v in table[m].items()} for m in table}}
-    meta = meta | {"name": out.stem, "iterations": meta.get("step"), "config": model.cfg.to_json(),
+    meta = meta | {"name": out.stem, "iterations": meta.get("step"),
                    "heldout_psnr": round(table["geoformer"]["psnr"], 4),
                    "heldout_ssim": round(table["geoformer"]["ssim"], 4), "quality": quality, "command": command}
     save_model(out, model, meta, refs, dtype=torch.float16)

@@ -120,13 +120,14 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------------------- eval
     @torch.no_grad()
-    def evaluate(self, ego: torch.Tensor, rob: torch.Tensor) -> dict[str, float]:
+    def evaluate(self, ego: torch.Tensor, rob: torch.Tensor, model: GeoFormer | None = None) -> dict[str, float]:
         """Unpaired held-out signals, inference mode (no perturbation): the critic gap real - composite (score
         units), the mean coverage, and the agreement: PSNR of the aligned ego frames (paper eq. (5)) against
         the robot frames they were drawn with, other states of the same task (what the scenes share: table,
-        fixtures, the robot at rest)."""
-        p, deltas = self.model(ego, rob)
-        T = self.model.transform(p)
+        fixtures, the robot at rest). ``model``: another predictor judged by this critic (default: the one trained)."""
+        model = self.model if model is None else model
+        p, deltas = model(ego, rob)
+        T = model.transform(p)
         rob_warp, mask = warp_with_mask(rob, T)
         comp = composite(rob_warp, mask, ego)
         gap = (self.critic.score(ego).mean() - self.critic.score(comp).mean()) / self.score_unit
