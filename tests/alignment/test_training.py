@@ -135,3 +135,23 @@ def test_cli_trains_logs_and_resumes(tmp_path, capsys):
     lines = (out / "log.jsonl").read_text().splitlines()
     assert [json.loads(x)["step"] for x in lines[-2:]] == [11, 12]
     assert ckpt.load_model(out / "geoformer.safetensors")[1]["step"] == 12
+
+
+def test_ema_predictor_is_averaged_saved_and_resumed(tmp_path, pools):
+    cfg = TINY.replace(ema_decay=0.9)
+    a = Trainer(cfg, pools)
+    start = [p.clone() for p in a.model.parameters()]
+    for _ in range(4):
+        a.step()
+    assert a.inference_model is a.ema and Trainer(TINY, pools).inference_model is not None
+    for e, p, p0 in zip(a.ema.parameters(), a.model.parameters(), start):
+        assert not torch.equal(e, p) and not torch.equal(e, p0)  # between the start and the trained weights
+    a.save(tmp_path / "state.safetensors")
+    a.step()
+    b = Trainer(cfg, pools)
+    b.load(tmp_path / "state.safetensors")
+    b.step()
+    for pa, pb in zip(a.ema.parameters(), b.ema.parameters()):
+        assert torch.equal(pa, pb)
+    with pytest.raises(ValueError, match="ema_decay"):
+        TINY.replace(ema_decay=1.0)

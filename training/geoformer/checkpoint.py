@@ -88,8 +88,10 @@ def _optimizer_state(prefix: str, tensors: dict[str, torch.Tensor], groups_json:
 
 def save_training(path: str | Path, cfg: GeoFormerConfig, step: int, model: torch.nn.Module,
                   critic: torch.nn.Module, opt_g: torch.optim.Optimizer, opt_c: torch.optim.Optimizer,
-                  history: torch.Tensor, generator: torch.Generator, extra: dict | None = None) -> None:
+                  history: torch.Tensor, generator: torch.Generator, extra: dict | None = None,
+                  ema: torch.nn.Module | None = None) -> None:
     tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+    tensors |= {f"ema.{k}": v for k, v in (ema.state_dict().items() if ema is not None else ())}
     tensors |= {f"critic.{k}": v for k, v in critic.state_dict().items()}
     g_t, g_groups = _optimizer_tensors("opt_g", opt_g)
     c_t, c_groups = _optimizer_tensors("opt_c", opt_c)
@@ -102,7 +104,8 @@ def save_training(path: str | Path, cfg: GeoFormerConfig, step: int, model: torc
 
 
 def load_training(path: str | Path) -> dict:
-    """-> {cfg, step, model, critic, opt_g, opt_c (state dicts), history, rng, meta}; tensors on the CPU."""
+    """-> {cfg, step, model, critic, ema (None if not saved), opt_g, opt_c (state dicts), history, rng, meta};
+    tensors on the CPU."""
     tensors, meta = _read(path)
     if meta.get("kind") != KIND_TRAINING:
         raise ValueError(f"{path}: a {meta.get('kind')!r} checkpoint cannot resume training")
@@ -111,6 +114,7 @@ def load_training(path: str | Path) -> dict:
         "step": int(meta["step"]),
         "model": {k[6:]: v for k, v in tensors.items() if k.startswith("model.")},
         "critic": {k[7:]: v for k, v in tensors.items() if k.startswith("critic.")},
+        "ema": {k[4:]: v for k, v in tensors.items() if k.startswith("ema.")} or None,
         "opt_g": _optimizer_state("opt_g", tensors, meta["opt_g_groups"]),
         "opt_c": _optimizer_state("opt_c", tensors, meta["opt_c_groups"]),
         "history": tensors["history"],

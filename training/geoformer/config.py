@@ -45,6 +45,7 @@ class GeoFormerConfig:
     history_size: int = 128                # composites kept for critic updates
     gate_on: str = "history"               # the gate's s_fake: "history" composites or the "current" batch's
     adv_scale: str = "none"                # "none" (paper) | "rms": L_adv and the gate in per-pixel units
+    ema_decay: float = 0.0                 # > 0: evaluate, select and ship an EMA of the predictor's weights
     log_every: int = 50
     eval_every: int = 500
     checkpoint_every: int = 1000
@@ -61,6 +62,8 @@ class GeoFormerConfig:
             raise ValueError(f"gate_on must be one of {GATE_ON}, got {self.gate_on!r}")
         if self.adv_scale not in ADV_SCALE:
             raise ValueError(f"adv_scale must be one of {ADV_SCALE}, got {self.adv_scale!r}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0.0 <= self.coverage_min <= self.coverage_max <= 1.0:
             raise ValueError(f"coverage interval must satisfy 0 <= min <= max <= 1, got "
                              f"[{self.coverage_min}, {self.coverage_max}]")
@@ -91,14 +94,15 @@ _REGISTRY: dict[str, GeoFormerConfig] = {
     "tiny": GeoFormerConfig(height=48, width=64, widths=(8, 16, 32, 32, 64), fc_dim=32, iterations=60,
                             batch_size=4, lr_predictor=2e-3, lr_critic=2e-3, history_size=32, log_every=10,
                             eval_every=30, checkpoint_every=30),
-    # the default recipe's fixes at the tiny size (tests)
+    # the default recipe's fixes at the tiny size (tests; no EMA: it would lag a 60-step run)
     "tiny-default": GeoFormerConfig(height=48, width=64, widths=(8, 16, 32, 32, 64), fc_dim=32, iterations=60,
                                     batch_size=4, lr_predictor=2e-3, lr_critic=2e-3, history_size=32,
                                     gate_on="current", adv_scale="rms", log_every=10, eval_every=10,
                                     checkpoint_every=30),
     # the paper's architecture at the paper's resolution, with learning rates that move within a short sim run
     "sim": GeoFormerConfig(lr_predictor=1e-4, lr_critic=1e-4, iterations=2000),
-    # a CPU-sized variant (half resolution, half widths): ~0.4 s/step on 2 cores instead of ~13 s
+    # a CPU-sized variant (half resolution, half widths): ~0.4 s/step on 2 cores instead of ~13 s; in the paper's
+    # raw critic units it diverges within ~100 iterations (docs/geoformer_study.md): train "default" instead
     "sim-small": GeoFormerConfig(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128,
                                  lr_predictor=1e-4, lr_critic=1e-4, iterations=600, log_every=50, eval_every=100,
                                  checkpoint_every=200),
@@ -106,7 +110,7 @@ _REGISTRY: dict[str, GeoFormerConfig] = {
     # in per-pixel critic units and the gate read on the current composites
     "default": GeoFormerConfig(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128,
                                lr_predictor=1e-4, lr_critic=1e-4, gate_on="current", adv_scale="rms",
-                               iterations=300, log_every=50, eval_every=50, checkpoint_every=100),
+                               ema_decay=0.99, iterations=300, log_every=50, eval_every=50, checkpoint_every=100),
 }
 
 

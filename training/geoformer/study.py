@@ -35,17 +35,13 @@ SMALL = dict(height=120, width=160, widths=(16, 32, 64, 128, 256), fc_dim=128)
 ARMS: dict[str, tuple[str, dict]] = {
     "sim-small-old": ("sim-small", dict(gate_on="history", lambda_cov=1.0, adv_scale="none")),
     "paper-lr": ("paper", SMALL | dict(gate_on="history", adv_scale="none")),
-    "lr3e-5": ("sim-small", dict(gate_on="history", adv_scale="none", lr_predictor=3e-5, lr_critic=3e-5)),
-    "no-gate": ("sim-small", dict(gate_on="history", adv_scale="none", critic_margin=1e9)),
     "gate-current": ("sim-small", dict(gate_on="current", adv_scale="none")),
     "history-8": ("sim-small", dict(gate_on="history", adv_scale="none", history_size=8)),
     "cov-10": ("sim-small", dict(gate_on="history", adv_scale="none", lambda_cov=10.0)),
     "no-perturb": ("sim-small", dict(gate_on="history", adv_scale="none", perturb_std=0.0)),
-    "critic-1": ("sim-small", dict(gate_on="history", adv_scale="none", max_critic_updates=1)),
     "lr1e-5": ("sim-small", dict(gate_on="history", adv_scale="none", lr_predictor=1e-5, lr_critic=1e-5)),
     "ttur": ("sim-small", dict(gate_on="current", adv_scale="none", lr_predictor=1e-5, lr_critic=1e-4)),
     "rms": ("sim-small", dict(gate_on="current", adv_scale="rms")),
-    "rms-history": ("sim-small", dict(gate_on="history", adv_scale="rms")),
     "default": ("default", {}),
 }
 
@@ -92,7 +88,9 @@ def run(root: Path, arm: str, iterations: int | None = None, eval_every: int = 5
     curve.parent.mkdir(parents=True, exist_ok=True)
     with open(curve, "w") as f:
         def on_eval(step: int, signals: dict) -> None:
-            row = {"step": step, **signals, **ground_truth_metrics(trainer.model, pairs)}
+            row = {"step": step, **signals, **ground_truth_metrics(trainer.inference_model, pairs)}
+            if trainer.ema is not None:  # the trained weights themselves, beside their average
+                row |= {f"raw_{k}": v for k, v in ground_truth_metrics(trainer.model, pairs).items()}
             f.write(json.dumps(row) + "\n")
             f.flush()
         on_eval(0, trainer.evaluate(*heldout_batch))

@@ -13,6 +13,7 @@ image is paired with a random robot image of the same task's pool (Appendix "Ali
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -59,6 +60,7 @@ class Trainer:
         self.cfg, self.pools, self.device = cfg, pools, select_device(device)
         torch.manual_seed(cfg.seed)  # network initialisation
         self.model = GeoFormer(cfg).to(self.device)
+        self.ema = copy.deepcopy(self.model).requires_grad_(False) if cfg.ema_decay > 0 else None
         self.critic = Critic(cfg).to(self.device)
         self.opt_g = torch.optim.Adam(self.model.parameters(), lr=cfg.lr_predictor, betas=cfg.adam_betas)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, betas=cfg.adam_betas)
@@ -114,9 +116,23 @@ class Trainer:
         grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
         self.opt_g.step()
         self.step_count += 1
+        if self.ema is not None:
+            self.update_ema()
         return {"step": self.step_count, "loss_g": loss_g.item(), "l_adv": l_adv.item(), "l_disp": l_disp.item(),
                 "l_cov": l_cov.item(), "coverage": mask.mean().item(), "critic_gap": gap,
                 "critic_updates": critic_updates, "grad_norm": float(grad_norm)}
+
+    @torch.no_grad()
+    def update_ema(self) -> None:
+        """Polyak average of the predictor's weights, decay warmed up as min(d, (1 + t) / (10 + t))."""
+        d = min(self.cfg.ema_decay, (1 + self.step_count) / (10 + self.step_count))
+        for e, p in zip(self.ema.parameters(), self.model.parameters()):
+            e.lerp_(p, 1.0 - d)
+
+    @property
+    def inference_model(self) -> GeoFormer:
+        """The predictor that is evaluated, selected and shipped: the EMA when enabled, else the trained one."""
+        return self.ema if self.ema is not None else self.model
 
     # ------------------------------------------------------------------------------------------------- eval
     @torch.no_grad()
@@ -124,8 +140,9 @@ class Trainer:
         """Unpaired held-out signals, inference mode (no perturbation): the critic gap real - composite (score
         units), the mean coverage, and the agreement: PSNR of the aligned ego frames (paper eq. (5)) against
         the robot frames they were drawn with, other states of the same task (what the scenes share: table,
-        fixtures, the robot at rest). ``model``: another predictor judged by this critic (default: the one trained)."""
-        model = self.model if model is None else model
+        fixtures, the robot at rest). ``model``: another predictor judged by this critic (default: the inference
+        model)."""
+        model = self.inference_model if model is None else model
         p, deltas = model(ego, rob)
         T = model.transform(p)
         rob_warp, mask = warp_with_mask(rob, T)
@@ -139,13 +156,16 @@ class Trainer:
     def save(self, path: str | Path) -> None:
         hist = self.history.buf[:self.history.filled] if self.history.buf is not None else torch.zeros(0)
         ckpt.save_training(path, self.cfg, self.step_count, self.model, self.critic, self.opt_g, self.opt_c,
-                           hist, self.gen, extra={"history_ptr": self.history.ptr, "best_score": self.best_score})
+                           hist, self.gen, extra={"history_ptr": self.history.ptr, "best_score": self.best_score},
+                           ema=self.ema)
 
     def load(self, path: str | Path) -> None:
         state = ckpt.load_training(path)
         if state["cfg"] != self.cfg:
             raise ValueError(f"{path}: checkpoint config differs from this trainer's config")
         self.model.load_state_dict(state["model"])
+        if self.ema is not None:
+            self.ema.load_state_dict(state["ema"] or state["model"])
         self.critic.load_state_dict(state["critic"])
         self.opt_g.load_state_dict(state["opt_g"])
         self.opt_c.load_state_dict(state["opt_c"])
@@ -187,7 +207,7 @@ def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print, o
                     trainer.best_score = score
                     meta = {"step": trainer.step_count, "data": data, "selection": {
                         k: last[k] for k in ("eval_gap", "eval_coverage", "eval_agree")}}
-                    ckpt.save_model(out / "geoformer-best.safetensors", trainer.model, meta, refs)
+                    ckpt.save_model(out / "geoformer-best.safetensors", trainer.inference_model, meta, refs)
                 if on_eval is not None:
                     on_eval(trainer.step_count, last)
             logf.write(json.dumps(last) + "\n")
@@ -197,7 +217,7 @@ def train(trainer: Trainer, iterations: int, out: Path, eval_batch, log=print, o
                     f" cov={last['coverage']:.3f} critic_updates={last['critic_updates']} ({rate:.2f} it/s)")
             if trainer.step_count % cfg.checkpoint_every == 0 or trainer.step_count == iterations:
                 trainer.save(out / "train_state.safetensors")
-                ckpt.save_model(out / "geoformer.safetensors", trainer.model,
+                ckpt.save_model(out / "geoformer.safetensors", trainer.inference_model,
                                 meta={"step": trainer.step_count, "data": data}, references=refs)
     return last
 
