@@ -14,7 +14,8 @@ Phases (``phase``):
     preview     arms anchored at the robot's command at t0 (``Retargeter.start``, paper eq. (7), Appendix A), the
                 operator's relative motion streamed as the preview; the robot only stores it (its mux executes
                 teleop commands only while engaged) and judges a request against it
-    requested   ``request`` sent with the preview just before it; waiting for ``engaged`` / ``rejected``
+    requested   ``request`` sent with the preview just before it; waiting for ``engaged`` / ``rejected``; nothing
+                is sent meanwhile (a preview arriving after the robot engaged would be executed as a command)
     anchoring   ``engaged``: waiting for the robot's first observation in mode teleop, whose ``last_command`` is the
                 robot's command at t_take (it holds it until our first command); nothing is sent meanwhile
     engaged     Anchored Delta-Cmd (``Retargeter.take_over``, paper eq. (20), Appendix A): the first command is
@@ -26,7 +27,10 @@ Phases (``phase``):
 
 While the hygiene holds (a gap longer than its budget), ``engaged`` re-sends the last safe command every tick; the
 preview stops. ``auto_request`` sends a request whenever the preview is within the tolerances of the robot's
-command (the mux's own check), for operators without buttons (the synthetic one).
+command (the mux's own check), for operators without buttons (the synthetic one). Such an operator cannot see
+the robot either: with ``auto_request``, a preview misaligned for ``realign_after_s`` (a policy moved the robot
+since t0) is re-anchored at the robot's current command, hands included (eq. (20)), as a person lines their hands up with the robot before
+pressing engage (paper Appendix A, pre-alignment); the takeover itself is anchored at t_take either way.
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ class SessionConfig:
     arm_tolerance: float = 0.35  # rad: the robot's takeover tolerance (auto_request asks only within it)
     hand_tolerance: float = 0.35  # normalised
     auto_request: bool = False  # request whenever aligned (no buttons needed)
+    realign_after_s: float = 1.0  # auto_request only: re-anchor a preview misaligned this long
     retry_after_s: float = 1.0  # after a rejection or an unanswered request
     reply_timeout_s: float = 1.0  # a request unanswered this long is given up (counted)
     anchor_timeout_s: float = 0.5  # no teleop-mode observation this long after engaged: anchor at the latest one
@@ -96,6 +101,7 @@ class TakeoverSession:
         self._since = 0.0  # when the current phase began
         self._retry_at = -np.inf
         self._anchor_after = 0  # observation count at ``engaged``
+        self._realign = False  # the next preview anchors hands too (auto_request's line-up)
         self._wishes: collections.deque[str] = collections.deque()  # "request" / "release" (any thread)
         self._events: collections.deque[tuple[str, str]] = collections.deque()  # robot decisions (any thread)
         self._buttons: dict[str, bool] = {}
@@ -147,7 +153,10 @@ class TakeoverSession:
             self.hygiene.rearm()
             return Output(None, tuple(out))
         if self.phase == "idle" and d.inputs is not None and robot is not None:
-            self.preview = self.retargeter.start(robot, d.inputs).action
+            if self._realign:  # arms and hands anchored at the robot's command (eq. (20)): lined up exactly
+                self.preview, self._realign = self.retargeter.take_over(robot, d.inputs).action, False
+            else:
+                self.preview = self.retargeter.start(robot, d.inputs).action
             self._enter("preview", now)
             return Output(self.preview, ())
         if "release" in wishes and self.phase in HELD:
@@ -161,6 +170,7 @@ class TakeoverSession:
             self.counters["commands"] += 1
             return Output(self._rate_limited(self.retargeter.step(d.inputs).action), ())
         if self.phase in ("preview", "requested") and d.inputs is not None:
+            waiting = self.phase == "requested"
             self.preview = self.retargeter.step(d.inputs).action
             if self.phase == "requested" and now - self._since > self.config.reply_timeout_s:
                 self.counters["request_timeouts"] += 1
@@ -170,6 +180,8 @@ class TakeoverSession:
                 self.counters["requests"] += 1
                 self._enter("requested", now)
                 out.append(("request", ""))
+            if waiting and self.phase == "requested":  # the robot judges the preview sent with the request; a
+                return Output(None, tuple(out))  # later one reaching it after it engaged would be executed
             return Output(self.preview, tuple(out))
         return Output(None, ())
 
@@ -194,8 +206,15 @@ class TakeoverSession:
         if "request" in wishes:
             return True
         c = self.config
-        return c.auto_request and now >= self._retry_at and not misalignment(
-            robot, self.preview, c.arm_tolerance, c.hand_tolerance)
+        if not c.auto_request or now < self._retry_at:
+            return False
+        if not misalignment(robot, self.preview, c.arm_tolerance, c.hand_tolerance):
+            return True
+        if now - self._since >= c.realign_after_s:  # line up with the robot where it is now, hands included
+            self.counters["realigned"] += 1
+            self._realign = True
+            self._enter("idle", now)
+        return False
 
     def _robot_decided(self, kind: str, reason: str, now: float, obs_count: int) -> None:
         self.counters[f"robot_{kind}"] += 1

@@ -38,6 +38,7 @@ class TeleopSettings(BaseSettings):
     # last one after it (the robot, a few ticks behind through the filter, settles)
     control_hz: Annotated[float, Field(gt=0.0, le=1000.0)] = al.CONTROL_HZ  # the robot's rate
     auto_request: bool = False  # request a takeover whenever the preview is aligned (operators without buttons)
+    realign_after_s: Annotated[float, Field(gt=0.0)] = 1.0  # auto_request: re-anchor a preview misaligned this long
     arm_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # rad; as the robot's takeover tolerance
     hand_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # normalised
     retry_after_s: Annotated[float, Field(ge=0.0)] = 1.0  # after a rejection
@@ -73,6 +74,7 @@ class TeleopSettings(BaseSettings):
     def session_config(self) -> SessionConfig:
         return SessionConfig(operator_id=self.operator_id, arm_tolerance=self.arm_tolerance,
                              hand_tolerance=self.hand_tolerance, auto_request=self.auto_request,
+                             realign_after_s=self.realign_after_s,
                              retry_after_s=self.retry_after_s, reply_timeout_s=self.reply_timeout_s,
                              dt=self.control_dt,
                              calibration_file=None if self.calibration_file is None else str(self.calibration_file))

@@ -137,6 +137,39 @@ def test_auto_request_asks_only_when_aligned_and_waits_after_a_rejection():
     assert rig.tick().events == (("request", ""),)
 
 
+def test_auto_request_realigns_a_preview_left_behind_by_the_policy():
+    """The policy moved the robot 0.5 rad since t0: after realign_after_s (0.5 s) of misalignment the preview is
+    re-anchored at the robot's command there, hands included (the operator lining up), and the request follows."""
+    rig = Rig(auto_request=True, realign_after_s=0.5, retry_after_s=0.0)
+    rig.session.on_observation(q_robot(0.5), "policy")
+    rig.tick()
+    rig.session.on_observation(q_robot(), "policy")  # where the preview is anchored: t0
+    rig.tick()
+    rig.tick()
+    assert rig.session.phase == "preview"
+    moved = q_robot(0.5)
+    moved[al.LEFT_HAND] = 0.95  # and closes the hand (the operator's glove stays open)
+    rig.session.on_observation(moved, "policy")  # then the policy moves on
+    events = [rig.tick().events for _ in range(20)]
+    first = next(i for i, e in enumerate(events) if e)
+    assert events[first] == (("request", ""),) and 0.5 <= (first + 1) * TICK_MS / 1000 <= 0.5 + 3 * TICK_MS / 1000
+    assert rig.session.counters["realigned"] == 1
+    assert not misalignment(moved, rig.session.preview, 0.35, 0.35)
+
+
+def test_while_waiting_for_the_answer_no_preview_is_sent():
+    """The preview goes with the request; one sent after it could reach the robot after it engaged and be
+    executed as a teleop command (a jump from the command at t_take): nothing is sent until the answer."""
+    rig = Rig()
+    rig.to_preview()
+    rig.session.request()
+    out = rig.tick(dx=0.002)
+    assert out.events == (("request", ""),) and out.command is not None
+    assert all(rig.tick(dx=0.002).command is None for _ in range(5)) and rig.session.phase == "requested"
+    rig.session.on_event("rejected", "op1", "misaligned")
+    assert rig.tick().command is not None and rig.session.phase == "preview"
+
+
 def test_a_request_without_an_answer_is_given_up():
     rig = Rig(reply_timeout_s=0.2)
     rig.to_preview()
