@@ -10,6 +10,13 @@ and the IK outcome counts then show holds). Samples (``SideInput``) are built be
 run: the whole step, and the dual-arm IK alone (``DualArmIK.solve`` replayed on the step's own targets and
 previous command), p50 / p99 in microseconds; plus the IK outcome counts and the cost of turning an
 ``OperatorInput`` message into samples (``side_inputs``). Goal (issue 9): p99 <= 3 ms in-process at 90 Hz.
+
+Through Zenoh (``--zenoh-s`` seconds, 0 to skip): a router process (``python -m shared.bus``), an operator session
+publishing the samples as ``OperatorInput`` at 90 Hz, a teleop session that on each one decodes it, runs the
+packet validation, ``side_inputs`` and ``Retargeter.step`` and publishes the ``JointCommand``, and the operator
+session receiving it: input -> JointCommand latency p50 / p99, against the same path with the teleop session only
+echoing a JointCommand (the transport floor, interleaved in the same run). The service's loop adds its 30 Hz tick
+on top (on average half a period, 16.7 ms: it runs on the robot's grid, not per input).
 Last line: one JSON object of the figures.
 """
 
@@ -18,7 +25,10 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import socket
+import subprocess
 import sys
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -28,10 +38,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout, wh
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
+from services.teleop.packet import packet_from_message  # noqa: E402
 from services.teleop.poses import SideInput, side_inputs  # noqa: E402
 from services.teleop.retarget import Retargeter  # noqa: E402
 from shared import action_layout as al  # noqa: E402
-from shared.messages import HandInput, OperatorInput  # noqa: E402
+from shared.bus import BusSettings, Publisher, Subscriber, open_session  # noqa: E402
+from shared.keys import Keys  # noqa: E402
+from shared.messages import HandInput, JointCommand, OperatorInput  # noqa: E402
 
 HZ = 90.0
 GOAL_P99_US = 3000.0
@@ -59,6 +72,77 @@ def operator(steps: int, seed: int, reach: float = 0.05, turn: float = 0.3) -> l
     return out
 
 
+def message(sample: dict[str, SideInput], seq: int) -> OperatorInput:
+    hands = {side: HandInput(pos=v.position, quat_wxyz=np.asarray(pin.Quaternion(v.rotation).coeffs())[[3, 0, 1, 2]],
+                             fingers=np.asarray(v.fingers, np.float32)) for side, v in sample.items()}
+    return OperatorInput.create(seq=seq, operator_id="bench", **hands)
+
+
+def start_router() -> tuple[subprocess.Popen, str]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", endpoint], stdout=subprocess.PIPE,
+                            text=True, cwd=Path(__file__).resolve().parents[1])
+    if "READY" not in proc.stdout.readline():
+        proc.kill()
+        raise SystemExit("router did not start")
+    return proc, endpoint
+
+
+def zenoh_latency(samples: list[dict[str, SideInput]], q0: np.ndarray, seconds: float) -> dict[str, list[float]]:
+    """Input -> JointCommand through a router, the pipeline and the bare echo interleaved (even / odd seqs)."""
+    keys, router, endpoint = Keys(), *start_router()
+    settings = BusSettings(mode="client", connect=[endpoint], multicast=False)
+    r = Retargeter(pivots={s: RHO for s in al.SIDES})
+    r.start(q0, samples[0])
+    sent: dict[int, int] = {}
+    got: dict[str, list[float]] = {"pipeline": [], "echo": []}
+    lock = threading.Lock()
+    try:
+        with open_session(settings) as op, open_session(settings) as tele:
+            cmd_pub = Publisher(tele, keys.robot_teleop_cmd("bench"), JointCommand, express=True)
+            zero = np.zeros(al.ACTION_DIM)
+
+            def on_input(msg: OperatorInput, _key: str) -> None:
+                if msg.header.seq % 2:  # the floor: the same messages, no work
+                    q = zero
+                else:
+                    p = packet_from_message(msg, time.monotonic_ns())
+                    q = r.step(p.side_inputs()).action
+                cmd_pub.put(JointCommand.create(seq=msg.header.seq, robot_id="bench", q_target=q))
+
+            def on_cmd(msg: JointCommand, _key: str) -> None:
+                now = time.perf_counter_ns()
+                with lock:
+                    t0 = sent.pop(msg.header.seq, None)
+                if t0 is not None:
+                    got["echo" if msg.header.seq % 2 else "pipeline"].append((now - t0) * 1e-9)
+
+            subs = [Subscriber(tele, keys.teleop_input("bench"), OperatorInput, on_input),
+                    Subscriber(op, keys.robot_teleop_cmd("bench"), JointCommand, on_cmd)]
+            in_pub = Publisher(op, keys.teleop_input("bench"), OperatorInput, express=True)
+            time.sleep(0.5)  # declarations reach the router
+            n = int(seconds * HZ)
+            t_next = time.perf_counter()
+            for i in range(n):
+                sample = samples[1 + (i // 2) % (len(samples) - 1)]  # each sample twice: pipeline, then echo
+                msg = message(sample, i)
+                with lock:
+                    sent[i] = time.perf_counter_ns()
+                in_pub.put(msg)
+                t_next += 1.0 / HZ
+                time.sleep(max(0.0, t_next - time.perf_counter()))
+            time.sleep(0.3)
+            for x in (*subs, in_pub, cmd_pub):
+                x.close()
+    finally:
+        router.terminate()
+        router.wait(5)
+    return got
+
+
 def pct_us(xs, q) -> float:
     return float(np.percentile(np.asarray(xs) * 1e6, q))
 
@@ -70,6 +154,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reach", type=float, default=0.05, help="wrist figure-eight amplitude [m]")
     ap.add_argument("--turn", type=float, default=0.3, help="wrist turn amplitude [rad]")
+    ap.add_argument("--zenoh-s", type=float, default=15.0, help="seconds of 90 Hz input through Zenoh (0: skip)")
     args = ap.parse_args()
 
     samples = operator(args.steps + args.warmup, args.seed, args.reach, args.turn)
@@ -99,6 +184,7 @@ def main() -> None:
         side_inputs(msg)
         conv.append(time.perf_counter() - t0)
 
+    zen = zenoh_latency(samples, q0, args.zenoh_s) if args.zenoh_s > 0 else None
     fig = {
         "steps": len(step_s), "reach_m": args.reach, "turn_rad": args.turn,
         "step_p50_us": pct_us(step_s, 50), "step_p99_us": pct_us(step_s, 99), "step_max_us": pct_us(step_s, 100),
@@ -111,11 +197,22 @@ def main() -> None:
         "budget_at_90hz_us": 1e6 / HZ,
         "cpu": platform.processor() or platform.machine(),
     }
+    if zen is not None and zen["pipeline"] and zen["echo"]:
+        fig.update({"zenoh_samples": len(zen["pipeline"]),
+                    "zenoh_input_to_cmd_p50_us": pct_us(zen["pipeline"], 50),
+                    "zenoh_input_to_cmd_p99_us": pct_us(zen["pipeline"], 99),
+                    "zenoh_echo_p50_us": pct_us(zen["echo"], 50), "zenoh_echo_p99_us": pct_us(zen["echo"], 99)})
+        fig["zenoh_ratio_p50"] = round(fig["zenoh_input_to_cmd_p50_us"] / fig["zenoh_echo_p50_us"], 2)
     print(f"retarget step  p50 {fig['step_p50_us']:.0f} us  p99 {fig['step_p99_us']:.0f} us  "
           f"max {fig['step_max_us']:.0f} us  (goal p99 <= {GOAL_P99_US:.0f} us: "
           f"{'met' if fig['goal_met'] else 'MISSED'})")
     print(f"dual-arm IK    p50 {fig['ik_p50_us']:.0f} us  p99 {fig['ik_p99_us']:.0f} us")
     print(f"side_inputs(OperatorInput) p50 {fig['side_inputs_p50_us']:.0f} us; IK outcomes {fig['ik_status']}")
+    if "zenoh_samples" in fig:
+        print(f"through Zenoh  input -> JointCommand p50 {fig['zenoh_input_to_cmd_p50_us']:.0f} us  p99 "
+              f"{fig['zenoh_input_to_cmd_p99_us']:.0f} us; bare echo p50 {fig['zenoh_echo_p50_us']:.0f} us  p99 "
+              f"{fig['zenoh_echo_p99_us']:.0f} us (ratio p50 {fig['zenoh_ratio_p50']}); "
+              f"{fig['zenoh_samples']} samples")
     print(json.dumps({k: (round(v, 1) if k.endswith("_us") else v) for k, v in fig.items()}))
 
 

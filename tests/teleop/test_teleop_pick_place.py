@@ -1,12 +1,14 @@
 """Teleop alone completes pick_place (issue 9): the MuJoCo robot_sim service, and per seed the teleop service
 with the synthetic operator replaying the scripted expert's episode of that seed (realistic tracker noise,
 latency, drops), auto-requesting the takeover; the robot's task status must report success on >= 8 of 10 seeds.
-About two minutes: run with ``EW2D_TELEOP_PICK_PLACE=1`` (``..._CONFIG=clean``, ``..._SPEED=1.0`` to vary it).
+``EW2D_TELEOP_PICK_PLACE_CONFIG=clean`` / ``..._SPEED=0.75`` vary the operator.
 
-The operator replays the script at 0.75 of its speed: at full speed the scripted expert turns joints faster than
-the robot's rate limit (joint 6 up to 3.3 rad/s against 3.14), the rate-limited IK falls behind, and once it is
-0.6 rad behind (``IKConfig.max_reconfigure``) it holds, so the palm ends up to 10 cm off and the place fails.
-Measured 2026-12-16 (realistic operator): 9/10 at speed 0.75; 6/10 and 7/10 at speed 1.0 (clean: 5/10)."""
+The operator replays the script at its own speed. The script turns joints at the robot's rate limit and passes
+the wrist singularity (joint 5 ~ 0), where a small turn of the hand needs joints 4 and 6 to counter-rotate by a
+radian: the IK chases that solution at the rate limit (same branch: the palm stays on its line) instead of holding.
+Measured 2026-12-16 (realistic operator, full speed, one run each): 8/10 with the IK change alone (seeds 7 and 9
+missed the place), 10/10 once no preview was sent while a request awaited its answer; before the IK change
+6-7/10 at full speed and 9/10 at 0.75 of it. About two minutes; ``EW2D_TELEOP_PICK_PLACE=0`` skips it."""
 
 from __future__ import annotations
 
@@ -24,9 +26,9 @@ from tests.teleop.loop_rig import http
 
 SEEDS = range(10)
 CONFIG = os.environ.get("EW2D_TELEOP_PICK_PLACE_CONFIG", "realistic")
-SPEED = float(os.environ.get("EW2D_TELEOP_PICK_PLACE_SPEED", "0.75"))  # the operator slower than the script
-pytestmark = pytest.mark.skipif(os.environ.get("EW2D_TELEOP_PICK_PLACE") != "1",
-                                reason="two minutes of simulated teleop: set EW2D_TELEOP_PICK_PLACE=1")
+SPEED = float(os.environ.get("EW2D_TELEOP_PICK_PLACE_SPEED", "1.0"))  # < 1: an operator slower than the script
+pytestmark = pytest.mark.skipif(os.environ.get("EW2D_TELEOP_PICK_PLACE") == "0",
+                                reason="two minutes of simulated teleop: EW2D_TELEOP_PICK_PLACE=0 skips it")
 
 
 def test_teleop_alone_completes_pick_place_on_8_of_10_seeds(tmp_path):
