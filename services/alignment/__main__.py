@@ -13,16 +13,22 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import sys
 
-import torch
+# OpenMP threads that sleep when idle instead of spinning: on a machine whose cores are shared with other
+# processes, spinning workers turn every parallel region into a wait for a descheduled thread (measured
+# here: 20x slower at 2 threads). Set before torch loads OpenMP; an OMP_WAIT_POLICY in the env wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from services.alignment.app import create_app
-from services.alignment.engine import DEFAULT_MODEL, AlignmentEngine
-from services.alignment.settings import AlignmentSettings
-from services.kit import serve_http
-from shared.bus import BusConnection
-from shared.kit import parse_settings
+import torch  # noqa: E402
+
+from services.alignment.app import create_app  # noqa: E402
+from services.alignment.engine import DEFAULT_MODEL, AlignmentEngine  # noqa: E402
+from services.alignment.settings import AlignmentSettings  # noqa: E402
+from services.kit import serve_http  # noqa: E402
+from shared.bus import BusConnection  # noqa: E402
+from shared.kit import parse_settings  # noqa: E402
 
 log = logging.getLogger("ew2d.alignment")
 

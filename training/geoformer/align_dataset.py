@@ -27,20 +27,26 @@ from __future__ import annotations
 import argparse
 import fcntl
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-import cv2
-import numpy as np
-import torch
+# OpenMP threads that sleep when idle instead of spinning: on a machine whose cores are shared with other
+# processes, spinning workers turn every parallel region into a wait for a descheduled thread (measured
+# here: 20x slower at 2 threads). Set before torch loads OpenMP; an OMP_WAIT_POLICY in the env wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from shared.episodes import Episode, EpisodeFormatError, EpisodeStore
-from shared.images import EncodedImage, ImageSet, image_header_shape
-from training.device import select_device
-from training.geoformer.align_progress import Progress
-from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps
-from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from shared.episodes import Episode, EpisodeFormatError, EpisodeStore  # noqa: E402
+from shared.images import EncodedImage, ImageSet, image_header_shape  # noqa: E402
+from training.device import select_device  # noqa: E402
+from training.geoformer.align_progress import Progress  # noqa: E402
+from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps  # noqa: E402
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest  # noqa: E402
 
 WRITER_KEYS = ("num_steps", "cameras", "has_dq", "finished_ns", "source", "instruction", "task", "image_format")
 IDENTITY = ("source_store", "camera", "output_camera", "sha256")  # what a resumed run must share with DST

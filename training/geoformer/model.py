@@ -167,6 +167,7 @@ class FusedCascade(nn.Module):
         return self._packed
 
     def buffers(self, batch: int, dtype: torch.dtype, device: torch.device) -> list[torch.Tensor]:
+        """The per-scale NHWC buffers for ``batch`` frames, made once and reused."""
         key = (batch, dtype, device)
         if key not in self._buffers:
             if len(self._buffers) >= 4:
@@ -179,30 +180,35 @@ class FusedCascade(nn.Module):
             self._buffers[key] = bufs
         return self._buffers[key]
 
-    def pyramid_into(self, bufs: list[torch.Tensor], img: torch.Tensor, offset: int) -> None:
-        """Write ``img`` (B, 3, H, W) and its zero-padded 2x2-pooled scales into channels offset..offset+3 of the
-        image slots of every buffer (offset 0: ego, 3: warped robot)."""
+    def slots(self, bufs: list[torch.Tensor]) -> tuple[list, list, list]:
+        """Views into the buffers: conv outputs (scales 1..), ego images, warped-robot images (scales 0..)."""
         chans = [0, *self.cfg.widths]
-        for k, (h, w) in enumerate(self.sizes):
+        feats = [b[:, :c, :h, :w] for b, c, (h, w) in zip(bufs[1:], chans[1:], self.sizes[1:])]
+        egos = [b[:, c:c + 3, :h, :w] for b, c, (h, w) in zip(bufs, chans, self.sizes)]
+        robs = [b[:, c + 3:c + 6, :h, :w] for b, c, (h, w) in zip(bufs, chans, self.sizes)]
+        return feats, egos, robs
+
+    @staticmethod
+    def pyramid_into(slots: list[torch.Tensor], img: torch.Tensor) -> None:
+        """Write ``img`` (B, 3, H, W) and its zero-padded 2x2-pooled scales into the image slots of every scale."""
+        for k, slot in enumerate(slots):
             if k:
                 img = pool2x2(img)
-            c = chans[k] + offset
-            bufs[k][:, c:c + 3, :h, :w].copy_(img)
+            slot.copy_(img)
 
-    def convs_into(self, bufs: list[torch.Tensor], pred: Predictor, weights: list | None) -> None:
+    @staticmethod
+    def convs_into(bufs: list[torch.Tensor], feats: list[torch.Tensor], pred: Predictor, weights: list | None):
         """The five conv + ReLU of one predictor, each into its slot of the next buffer."""
-        chans = [0, *self.cfg.widths]
-        for k, conv in enumerate(pred.convs, start=1):
-            h, w = self.sizes[k]
-            out = bufs[k][:, :chans[k], :h, :w]
-            if weights is not None:  # relu(conv(x) + 0): oneDNN's conv with a fused add and ReLU, in place
+        for conv, x, out, w in zip(pred.convs, bufs, feats, weights or [None] * len(feats)):
+            if w is not None:  # relu(conv(x) + 0): oneDNN's conv with a fused add and ReLU, in place
                 out.zero_()
-                torch.ops.mkldnn._convolution_pointwise_.binary(out, bufs[k - 1], weights[k - 1], conv.bias, [1, 1],
-                                                                 [2, 2], [1, 1], 1, "add", 1.0, "relu", [], "")
+                torch.ops.mkldnn._convolution_pointwise_.binary(out, x, w, conv.bias, [1, 1], [2, 2], [1, 1], 1,
+                                                                 "add", 1.0, "relu", [], "")
             else:
-                torch.clamp_min(conv(bufs[k - 1]), 0.0, out=out)
+                torch.clamp_min(conv(x), 0.0, out=out)
 
-    def fc(self, top: torch.Tensor, pred: Predictor, fc_t: torch.Tensor) -> torch.Tensor:
+    @staticmethod
+    def fc(top: torch.Tensor, pred: Predictor, fc_t: torch.Tensor) -> torch.Tensor:
         """The FC + ReLU + head on the last buffer (B, C, h, w) in NHWC memory -> Delta p (B, 8). One frame: a
         GEMV on the model's own weight (the activation flattened in NCHW order, a small copy); more: a GEMM on the
         transposed NHWC-ordered copy (the NHWC flatten is a view)."""
@@ -215,20 +221,24 @@ class FusedCascade(nn.Module):
     @torch.inference_mode()
     def forward(self, ego: torch.Tensor, rob: torch.Tensor) -> torch.Tensor:
         """Images at the model resolution (B, 3, H, W) -> p_N (B, 8), no perturbation. Warp, pyramid and convs run
-        ``micro_batch`` frames at a time (their working set stays in cache); the FC runs on the whole batch."""
+        ``micro_batch`` frames at a time; the FC runs on the whole batch."""
         B = ego.shape[0]
         bufs = self.buffers(B, ego.dtype, ego.device)
         onednn = ONEDNN_CONV_RELU and ego.device.type == "cpu" and ego.dtype == torch.float32
         packed = self.packed_weights() if onednn else [None] * len(self.model.predictors)
-        self.pyramid_into(bufs, ego.contiguous(), 0)  # the ego pyramid, once for all predictors
-        rob = rob.contiguous()
+        feats, egos, robs = self.slots(bufs)
+        self.pyramid_into(egos, ego)  # the ego pyramid, once for all predictors
         chunks = [slice(i, min(i + self.micro_batch, B)) for i in range(0, B, self.micro_batch)]
+        parts = [(bufs, feats, robs)] if len(chunks) == 1 else [self.parts(bufs, feats, robs, c) for c in chunks]
         p = torch.zeros(B, 8, dtype=ego.dtype, device=ego.device)
         for pred, fc_t, weights in zip(self.model.predictors, self.fc_weights, packed):
             T = sl3_exp_series_lean(p, self.cfg.exp_terms)
-            for c in chunks:
-                part = [b[c] for b in bufs]
-                self.pyramid_into(part, warp_lean(rob[c], T[c]), 3)
-                self.convs_into(part, pred, weights)
+            for c, (b, f, r) in zip(chunks, parts):
+                self.pyramid_into(r, warp_lean(rob[c], T[c]))
+                self.convs_into(b, f, pred, weights)
             p = p + self.fc(bufs[-1], pred, fc_t)
         return p
+
+    @staticmethod
+    def parts(bufs, feats, robs, c: slice) -> tuple[list, list, list]:
+        return [b[c] for b in bufs], [f[c] for f in feats], [r[c] for r in robs]

@@ -77,22 +77,26 @@ def pixel_matrices(T: torch.Tensor, height: int, width: int) -> dict[str, torch.
 # for points at infinity (a homography whose horizon crosses the image is far outside what GeoFormer predicts).
 
 def base_grid(h: int, w: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """(h * w, 3) homogeneous normalized corner-aligned coordinates (x, y, 1), row-major; cached."""
+    """(3, h * w) homogeneous normalized corner-aligned coordinates: rows x, y, 1, row-major pixels; cached."""
     key = (h, w, dtype, device)
     if key not in _GRIDS:
         if len(_GRIDS) >= 16:
             _GRIDS.clear()
         ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, dtype=dtype, device=device),
                                 torch.linspace(-1, 1, w, dtype=dtype, device=device), indexing="ij")
-        _GRIDS[key] = torch.stack([xs, ys, torch.ones_like(xs)], -1).reshape(h * w, 3)
+        _GRIDS[key] = torch.stack([xs.flatten(), ys.flatten(), torch.ones(h * w, dtype=dtype, device=device)])
     return _GRIDS[key]
 
 
+def homography_planes(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(B, 2, h * w) sampling positions ``T x`` after the homogeneous division, x and y as dense planes."""
+    pts = T @ base_grid(*size, T.dtype, T.device)  # (B, 3, h*w)
+    return pts[:, :2] / pts[:, 2:]
+
+
 def homography_grid(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """(B, h, w, 2) sampling positions ``T x`` (after the homogeneous division) for ``grid_sample``."""
-    h, w = size
-    pts = base_grid(h, w, T.dtype, T.device) @ T.transpose(1, 2)  # (B, h*w, 3)
-    return (pts[..., :2] / pts[..., 2:]).view(T.shape[0], h, w, 2)
+    """(B, h, w, 2) sampling positions ``T x`` for ``grid_sample`` (a strided view of the planes)."""
+    return homography_planes(T, size).transpose(1, 2).unflatten(1, tuple(size))
 
 
 def warp_lean(img: torch.Tensor, T: torch.Tensor, dsize: tuple[int, int] | None = None) -> torch.Tensor:
@@ -105,11 +109,11 @@ def support_mask_lean(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """``support_mask`` (M_T of eq. (13)) in closed form: bilinear weight of the in-bounds neighbours of ``T x``,
     clamp(min(u + 1, w - u), 0, 1) * clamp(min(v + 1, h - v), 0, 1) in pixel units (u, v). (B, 1, h, w)."""
     h, w = size
-    g = homography_grid(T, size)
-    u, v = (g[..., 0] + 1) * (0.5 * (w - 1)), (g[..., 1] + 1) * (0.5 * (h - 1))
+    g = homography_planes(T, size)
+    u, v = (g[:, 0] + 1) * (0.5 * (w - 1)), (g[:, 1] + 1) * (0.5 * (h - 1))
     mu = torch.minimum(u + 1, w - u).clamp_(0.0, 1.0)
     mv = torch.minimum(v + 1, h - v).clamp_(0.0, 1.0)
-    return (mu * mv).unsqueeze(1)
+    return mu.mul_(mv).view(T.shape[0], 1, h, w)
 
 
 def inverse_align_lean(ego: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
