@@ -139,3 +139,24 @@ class HumanRecording:
                        frames=imgs, meta=doc.get("meta", {}), **per_side)
         except KeyError as e:
             raise RecordingError(f"{root}: missing field {e}") from None
+
+
+@dataclass(frozen=True)
+class CuratedSegment:
+    """One curated piece of a recording on the 30 Hz timeline (what curation hands the converter): timeline
+    stamps ``t`` [s] and, per stamp, the nearest pose sample and video frame (indices into the recording's streams).
+    Every stamp is valid (the filters split at invalid ones)."""
+
+    t: np.ndarray  # (K,) s
+    pose_idx: np.ndarray  # (K,) int
+    video_idx: np.ndarray  # (K,) int
+
+    def __post_init__(self):
+        k = len(np.asarray(self.t))
+        for name in ("pose_idx", "video_idx"):
+            if np.asarray(getattr(self, name)).shape != (k,):
+                raise RecordingError(f"{name}: expected shape ({k},) like t")
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
