@@ -29,7 +29,8 @@ class AlignmentSettings(BaseSettings):
     model_dir: Path = Field(REPO_MODELS, description="folder where checkpoint names are looked up")
     device: str = Field("auto", description="auto | cpu | cuda | cuda:N")
     fused: bool = Field(True, description="the fused inference path (same outputs as eager within 1e-4)")
-    torch_threads: int = Field(0, ge=0, le=256, description="torch CPU threads (0 = torch's default)")
+    torch_threads: int = Field(0, ge=0, le=256, description="torch CPU threads (0 = torch's default; on cores "
+                               "shared with other processes 1 is the steadier choice)")
     api_key: str | None = Field(None, description="require 'Authorization: Bearer <key>' (or Api-Key) on /v1/*")
     max_body_bytes: int = Field(32 << 20, ge=1024, description="largest request body")
     max_image_side: int = Field(4096, ge=32, description="largest image side accepted")

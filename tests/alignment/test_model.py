@@ -125,3 +125,16 @@ def test_odd_resolution_config_builds_and_runs():
         GeoFormerConfig(height=16)
     with pytest.raises(KeyError, match="valid"):
         get_config("nope")
+
+
+def test_fused_fallback_without_onednn_equals_eager():
+    """Off oneDNN's float32 CPU path (float64 here, as on CUDA) the fused form runs conv, then ReLU into the slot."""
+    cfg = get_config("tiny")
+    torch.manual_seed(3)
+    eager = GeoFormer(cfg).double().eval()
+    twin = GeoFormer(cfg).double().eval()
+    twin.load_state_dict(eager.state_dict())
+    ego, rob = torch.rand(3, 3, 48, 64, dtype=torch.float64), torch.rand(3, 3, 48, 64, dtype=torch.float64)
+    with torch.no_grad():
+        ref = eager(ego, rob)[0]
+    assert (FusedCascade(twin)(ego, rob) - ref).abs().max().item() < 1e-9

@@ -119,3 +119,7 @@ def test_lean_warps_equal_the_kornia_forms():
     S = torch.tensor([[[1.0, 0, 2 / (w - 1)], [0, 1, 0], [0, 0, 1]]])
     assert torch.allclose(warp_lean(ramp, S)[0, 0, 0], torch.tensor([2.0, 3, 4, 5, 6, 7, 8, 9, 0]), atol=1e-4)
     assert torch.allclose(inverse_align_lean(ramp, S)[0, 0, 0], torch.arange(0.0, w), atol=1e-4)
+    # a horizon through the image (z = 0 on the middle row): left undivided as kornia does, no NaN
+    H = torch.tensor([[[1.0, 0, 0], [0, 1, 0], [0, 1, 0]]])
+    small = torch.rand(1, 3, 5, 7, generator=g)
+    assert not warp_lean(small, H).isnan().any() and (warp_lean(small, H) - warp(small, H)).abs().max() < 1e-4

@@ -73,8 +73,8 @@ def pixel_matrices(T: torch.Tensor, height: int, width: int) -> dict[str, torch.
 # The fused inference path's warps: the same sampling as ``warp`` / ``inverse_align`` (kornia), with fewer and
 # larger ops: a cached homogeneous base grid, one batched matmul and one division per grid, and the support mask
 # of eq. (13) in closed form (bilinear sampling of ones with zero padding is a product of two clamped ramps).
-# Equal to the kornia forms within float rounding (tests/alignment/test_warp.py); no autograd care, no eps guard
-# for points at infinity (a homography whose horizon crosses the image is far outside what GeoFormer predicts).
+# Equal to the kornia forms within float rounding (tests/alignment/test_warp.py); meant for inference (no
+# autograd care).
 
 def base_grid(h: int, w: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """(3, h * w) homogeneous normalized corner-aligned coordinates: rows x, y, 1, row-major pixels; cached."""
@@ -91,7 +91,8 @@ def base_grid(h: int, w: int, dtype: torch.dtype, device: torch.device) -> torch
 def homography_planes(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """(B, 2, h * w) sampling positions ``T x`` after the homogeneous division, x and y as dense planes."""
     pts = T @ base_grid(*size, T.dtype, T.device)  # (B, 3, h*w)
-    return pts[:, :2] / pts[:, 2:]
+    z = pts[:, 2:]
+    return pts[:, :2] / torch.where(z.abs() > 1e-8, z, 1.0)  # points at infinity left undivided, as kornia does
 
 
 def homography_grid(T: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
