@@ -103,6 +103,7 @@ def test_bad_arguments_name_the_field(tmp_path, model, capsys):
         (["--checkpoint", str(tmp_path / "nope.safetensors")], "--checkpoint"),
         (["--checkpoint", str(model), "--robot-image", str(model)], "--robot-image"),
         (["--url", "http://127.0.0.1:9"], "url:"),
+        (["--checkpoint", str(model), "--model", "geo"], "--model"),
     ]
     for extra, field in cases:
         assert main([str(src.root), str(tmp_path / "dst"), *extra]) == 2

@@ -5,8 +5,9 @@
 
 Each frame of ``--camera`` becomes I_ego^align = Warp(M_T * I_ego; T^-1) (paper eq. (5) = eq. (14), Appendix A)
 at its own resolution, with T predicted by GeoFormer from the frame and the robot view (``align_sources``).
-DST gets the same episodes in the same order: metadata, actions, q/dq, stamps, instructions and the other
-cameras' frames (their files copied byte for byte). By default the aligned frames **replace** the camera's
+DST gets the same episodes in the same order (indices 0..n-1 in SRC's order, so equal to SRC's when those are
+contiguous; each DST episode's meta names its source episode): metadata, actions, q/dq, stamps, instructions and
+the other cameras' frames (their files copied byte for byte). By default the aligned frames **replace** the camera's
 frames under the same name; with ``--output-camera NAME`` (another name) they are **added** as camera NAME and
 the original frames are kept. Episodes without the camera are copied unchanged. Every DST episode's meta holds
 ``alignment``: source store, source episode index, camera, output camera, model id and sha256 (and url).
@@ -140,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def make_warps(args) -> LocalWarps | RemoteWarps:
+    if not args.url and (args.model or args.api_key):
+        raise ValueError("--model / --api-key: only with --url")
     robot_bytes = args.robot_image.read_bytes() if args.robot_image else None
     if args.url:
         return RemoteWarps(args.url, args.model, args.api_key, robot_bytes)
