@@ -1,0 +1,212 @@
+"""Training windows from several episode stores, sampled per source (HB, HT, G, R) with configurable weights.
+
+A window is what one training example needs (paper Sec. III-C, eq. (6)): the observation images o_t per camera, the
+joint state q_t, the action chunk A_t..A_{t+H-1} (H = 50, 24 channels; past the episode's end the last action is
+repeated and ``action_is_pad`` marks those rows, as pi0 / LeRobot do) and the instruction l.
+
+    catalog = EpisodeCatalog.open(["data/ht", "data/glove", "data/robot"])
+    sampler = MixSampler(catalog, get_mix("stage2_open_box"), seed=0)
+    stats = mix_norm_stats(catalog, sampler.weights, seed=0)          # paper eq. (23), Appendix A
+    loader = DataLoader(MixedWindows(catalog, sampler.weights, seed=0), batch_size=32)
+
+Drawing is two-stage: a source by its weight, then a frame uniformly among that source's frames (so every window
+start of a source is equally likely). Everything is drawn from ``numpy.random.Generator(PCG64(seed))``; the same
+seed gives the same windows (per DataLoader worker, the worker id is mixed into the seed).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, IterableDataset, get_worker_info
+
+from shared.action_layout import ACTION_DIM, HORIZON
+from shared.episodes import SOURCES, Episode, EpisodeFormatError, EpisodeStore
+from training.data.mixes import check_weights
+from training.policy.stats import NormStats
+
+
+@dataclass(frozen=True)
+class EpisodeRef:
+    """One committed episode, known from its meta.json alone (steps are read when a window needs them)."""
+
+    store: int  # position of its store in the catalog
+    path: Path
+    source: str
+    num_steps: int
+    instruction: str
+    cameras: tuple[str, ...]
+    meta: dict
+
+
+class EpisodeCatalog:
+    """The episodes of several stores, grouped by the source tag of their meta; loaded episodes are cached."""
+
+    def __init__(self, stores: Sequence[EpisodeStore]):
+        if not stores:
+            raise ValueError("stores: need at least one EpisodeStore")
+        self.stores = list(stores)
+        self.episodes: list[EpisodeRef] = []
+        for k, store in enumerate(self.stores):
+            for i in store.episode_indices():
+                path = store.episodes_dir / f"episode_{i:06d}"
+                try:
+                    meta = json.loads((path / "meta.json").read_text())
+                except (OSError, ValueError) as e:
+                    raise EpisodeFormatError(f"{path}/meta.json: unreadable ({e})") from None
+                if meta.get("source") not in SOURCES:
+                    raise EpisodeFormatError(f"{path}/meta.json: source: expected one of {SOURCES}, "
+                                             f"got {meta.get('source')!r}")
+                self.episodes.append(EpisodeRef(k, path, meta["source"], int(meta.get("num_steps", 0)),
+                                                str(meta.get("instruction", "")), tuple(meta.get("cameras", ())), meta))
+        self._cache: dict[int, Episode] = {}
+
+    @classmethod
+    def open(cls, roots: Sequence[str | Path]) -> "EpisodeCatalog":
+        """Open existing stores (never creates one: a wrong path is an error naming it)."""
+        return cls([EpisodeStore(r, create=False) for r in roots])
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def by_source(self) -> dict[str, list[int]]:
+        """Source -> positions (into ``episodes``) of its non-empty episodes."""
+        out: dict[str, list[int]] = {}
+        for e, ref in enumerate(self.episodes):
+            if ref.num_steps > 0:
+                out.setdefault(ref.source, []).append(e)
+        return out
+
+    def frames_per_source(self) -> dict[str, int]:
+        return {s: sum(self.episodes[e].num_steps for e in es) for s, es in self.by_source().items()}
+
+    def episode(self, e: int) -> Episode:
+        if e not in self._cache:
+            self._cache[e] = Episode(self.episodes[e].path)
+        return self._cache[e]
+
+
+class MixSampler:
+    """Draws window starts (episode position, step) by per-source weights; seeded and reproducible."""
+
+    def __init__(self, catalog: EpisodeCatalog, weights: Mapping[str, float], seed: int = 0):
+        self.catalog = catalog
+        self.weights = check_weights(weights)
+        groups = catalog.by_source()
+        missing = [s for s in self.weights if s not in groups]
+        if missing:
+            have = {s: len(v) for s, v in groups.items()}
+            raise ValueError(f"weights: source(s) {missing} have a positive weight but no episodes "
+                             f"in these stores (episodes per source: {have})")
+        self.sources = sorted(self.weights)
+        self._p = np.array([self.weights[s] for s in self.sources])
+        self._eps = {s: np.array(groups[s]) for s in self.sources}
+        self._cum = {s: np.cumsum([catalog.episodes[e].num_steps for e in groups[s]]) for s in self.sources}
+        self.rng = np.random.Generator(np.random.PCG64(seed))
+
+    def draw(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``n`` windows: (source index into ``self.sources``, episode position, step), each (n,)."""
+        src = self.rng.choice(len(self.sources), size=n, p=self._p)
+        ep, step = np.empty(n, np.int64), np.empty(n, np.int64)
+        for k, s in enumerate(self.sources):
+            sel = np.flatnonzero(src == k)
+            cum = self._cum[s]
+            flat = self.rng.integers(0, cum[-1], size=len(sel))  # uniform over the source's frames
+            j = np.searchsorted(cum, flat, side="right")
+            ep[sel] = self._eps[s][j]
+            step[sel] = flat - np.concatenate([[0], cum[:-1]])[j]
+        return src, ep, step
+
+
+def action_chunk(actions: np.ndarray, t: int, horizon: int = HORIZON) -> tuple[np.ndarray, np.ndarray]:
+    """A_t..A_{t+H-1} of one episode (T, 24) -> chunk (H, 24) float32 and is_pad (H,) bool (rows past the end
+    repeat the last action)."""
+    n = len(actions)
+    if not 0 <= t < n:
+        raise IndexError(f"step {t} out of range [0, {n})")
+    idx = np.arange(t, t + horizon)
+    return actions[np.minimum(idx, n - 1)].astype(np.float32), idx >= n
+
+
+def load_window(catalog: EpisodeCatalog, e: int, t: int, cameras: Sequence[str] | None = None,
+                horizon: int = HORIZON) -> dict:
+    """One training example: images {camera: uint8 (H, W, 3) tensor}, q (24,), actions (horizon, 24),
+    action_is_pad (horizon,), instruction, source, episode (its path), step."""
+    ep = catalog.episode(e)
+    cams = ep.cameras if cameras is None else tuple(cameras)
+    missing = [c for c in cams if c not in ep.cameras]
+    if missing:
+        raise KeyError(f"cameras: {missing} not recorded in {ep.path} (it has {list(ep.cameras)})")
+    chunk, pad = action_chunk(ep.action, t, horizon)
+    return {"images": {c: torch.from_numpy(ep.frame(c, t)) for c in cams},
+            "q": torch.from_numpy(ep.q[t].copy()), "actions": torch.from_numpy(chunk),
+            "action_is_pad": torch.from_numpy(pad), "instruction": ep.instruction[t],
+            "source": ep.source, "episode": str(ep.path), "step": int(t)}
+
+
+class WindowDataset(Dataset):
+    """Map-style: every step of every episode is one window (for evaluation passes and the exporter's checks)."""
+
+    def __init__(self, catalog: EpisodeCatalog, cameras: Sequence[str] | None = None, horizon: int = HORIZON):
+        self.catalog, self.cameras, self.horizon = catalog, cameras, horizon
+        self._cum = np.cumsum([r.num_steps for r in catalog.episodes])
+
+    def __len__(self) -> int:
+        return int(self._cum[-1]) if len(self._cum) else 0
+
+    def __getitem__(self, i: int) -> dict:
+        if not 0 <= i < len(self):
+            raise IndexError(f"window {i} out of range [0, {len(self)})")
+        e = int(np.searchsorted(self._cum, i, side="right"))
+        return load_window(self.catalog, e, i - (int(self._cum[e - 1]) if e else 0), self.cameras, self.horizon)
+
+
+class MixedWindows(IterableDataset):
+    """Endless (or ``num_samples`` long) stream of windows drawn by the per-source weights."""
+
+    def __init__(self, catalog: EpisodeCatalog, weights: Mapping[str, float], seed: int = 0,
+                 cameras: Sequence[str] | None = None, num_samples: int | None = None, horizon: int = HORIZON):
+        MixSampler(catalog, weights, seed)  # validates weights against the stores now, not in a worker
+        if num_samples is not None and num_samples < 0:
+            raise ValueError(f"num_samples: must be >= 0, got {num_samples}")
+        self.catalog, self.weights, self.seed = catalog, check_weights(weights), int(seed)
+        self.cameras, self.num_samples, self.horizon = cameras, num_samples, horizon
+
+    def __iter__(self):
+        info = get_worker_info()
+        wid, nw = (info.id, info.num_workers) if info is not None else (0, 1)
+        sampler = MixSampler(self.catalog, self.weights, seed=self.seed * 1000 + wid)
+        left = None if self.num_samples is None else len(range(wid, self.num_samples, nw))
+        while left is None or left > 0:
+            n = 256 if left is None else min(256, left)
+            _, eps, steps = sampler.draw(n)
+            for e, t in zip(eps, steps):
+                yield load_window(self.catalog, int(e), int(t), self.cameras, self.horizon)
+            if left is not None:
+                left -= n
+
+
+def mix_norm_stats(catalog: EpisodeCatalog, weights: Mapping[str, float] | None = None, seed: int = 0,
+                   num_samples: int = 200_000) -> NormStats:
+    """Normalisation statistics (mu, sigma of paper eq. (23), Appendix A) for q and the actions over the mix a
+    training run samples: ``num_samples`` frames drawn by ``weights`` (``NormStats.from_data`` on them). Without
+    weights: every frame of every episode once (the pooled data)."""
+    if weights is None:
+        eps = [catalog.episode(e) for e in range(len(catalog)) if catalog.episodes[e].num_steps]
+        if not eps:
+            raise ValueError("catalog: no non-empty episodes to compute statistics from")
+        return NormStats.from_data(np.concatenate([ep.q for ep in eps]), np.concatenate([ep.action for ep in eps]))
+    if num_samples < 1:
+        raise ValueError(f"num_samples: must be >= 1, got {num_samples}")
+    _, eps, steps = MixSampler(catalog, weights, seed).draw(num_samples)
+    q, a = np.empty((num_samples, ACTION_DIM), np.float32), np.empty((num_samples, ACTION_DIM), np.float32)
+    for e in np.unique(eps):
+        sel = np.flatnonzero(eps == e)
+        ep = catalog.episode(int(e))
+        q[sel], a[sel] = ep.q[steps[sel]], ep.action[steps[sel]]
+    return NormStats.from_data(q, a)
