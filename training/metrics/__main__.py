@@ -52,7 +52,7 @@ def pair_psnr(ep_h, ep_r, frames, args) -> list[float]:
 
 def cmd_pair(args) -> dict:
     if (args.camera_human is None) != (args.camera_robot is None):
-        raise SystemExit("--camera-human and --camera-robot: give both or neither")
+        raise ValueError("--camera-human, --camera-robot: give both or neither")
     rng = np.random.default_rng(args.seed)
     hum = open_episodes(args.human_store, args.source_human, min_steps=2)
     rob = open_episodes(args.robot_store, args.source_robot, min_steps=2)
