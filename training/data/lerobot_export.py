@@ -10,6 +10,7 @@ All episodes must have the same cameras at the same resolution (LeRobot features
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
@@ -232,3 +233,20 @@ def _info(opt: ExportOptions, layout, keys, videos, episodes: int, frames: int, 
             "data_files_size_in_mb": opt.data_file_mb, "video_files_size_in_mb": opt.video_file_mb,
             "fps": opt.fps, "splits": {"train": f"0:{episodes}"}, "data_path": F.DATA_PATH,
             "video_path": F.VIDEO_PATH if keys else None, "features": features}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m training.data export",
+                                description="Export episode stores to the LeRobot dataset v3.0 layout.")
+    p.add_argument("stores", nargs="+", type=Path, help="episode store folders (with dataset.json)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (must not exist or be empty)")
+    p.add_argument("--crf", type=int, default=ExportOptions.crf, help="x264 quality, 0 (lossless) .. 51")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    try:
+        report = export_lerobot(EpisodeCatalog.open(args.stores), args.out, ExportOptions(crf=args.crf),
+                                progress=not args.no_progress)
+    except (FileNotFoundError, FileExistsError, ValueError) as e:
+        p.error(str(e))
+    print(json.dumps(report, indent=2))
+    return 0
