@@ -46,11 +46,18 @@ def plot_kdes(groups: dict[str, GroupKde], path: str | Path, labels: tuple[str, 
     path = Path(path)
     fig, axes = plt.subplots(1, len(groups), figsize=(3.6 * len(groups), 3.4), constrained_layout=True)
     for ax, (name, g) in zip(np.atleast_1d(axes), groups.items()):
-        ax.plot(g.grid, g.p_a, color=COLOR_A, label=labels[0])
-        ax.plot(g.grid, g.p_b, color=COLOR_B, label=labels[1])
+        spread = [p for p in (g.p_a, g.p_b) if np.count_nonzero(p) > 1]
+        for p, color, label in ((g.p_a, COLOR_A, labels[0]), (g.p_b, COLOR_B, labels[1])):
+            if np.count_nonzero(p) > 1 or not spread:
+                ax.plot(g.grid, p, color=color, label=label)
+            else:  # a constant group (zero-bandwidth KDE): a point mass, drawn as a marked line
+                x = g.grid[int(np.argmax(p))]
+                ax.axvline(x, color=color, ls="--", label=f"{label} (point mass)")
         ax.fill_between(g.grid, np.minimum(g.p_a, g.p_b), color="#7570b3", alpha=0.35, label="shared")
+        if spread:
+            ax.set_ylim(0, 1.15 * max(p.max() for p in spread))
         ax.set(title=f"{name}: OVL = {g.ovl:.3f}", xlabel="‖standardised group‖", ylabel="density (sums to 1)")
-    np.atleast_1d(axes)[0].legend(fontsize=8)
+        ax.legend(fontsize=7)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
