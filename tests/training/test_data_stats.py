@@ -12,7 +12,7 @@ import pytest
 
 from tests.conftest import REPO
 from tests.training.synthetic_store import write_store
-from training.data.loader import EpisodeCatalog
+from training.data.catalog import EpisodeCatalog
 from training.data.stats_table import cumulative_rotation_deg_per_s, dataset_table, to_markdown
 
 
@@ -77,3 +77,10 @@ def test_cli_bad_arguments_name_the_field(tmp_path):
     assert bad_store.returncode == 2 and "stores: no episode dataset at" in bad_store.stderr
     unknown = run("frobnicate")
     assert unknown.returncode == 2 and "unknown command 'frobnicate'; valid: stats, export" in unknown.stderr
+
+
+def test_dataset_tools_import_no_training_framework():
+    code = ("import sys, training.data.__main__, training.data.lerobot_read; "
+            "print(sorted(m for m in ('torch', 'mujoco', 'zenoh') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr

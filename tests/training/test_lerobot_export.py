@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -10,11 +12,12 @@ import pytest
 from services.robot_sim.config import get_config
 from services.robot_sim.expert import run_expert_episode
 from shared.episodes import EpisodeFormatError, EpisodeStore
+from tests.conftest import REPO
 from tests.training.synthetic_store import write_store
 from training.data import lerobot_format as F
 from training.data.lerobot_export import ExportOptions, export_lerobot
 from training.data.lerobot_read import LeRobotFormatError, LeRobotV3
-from training.data.loader import EpisodeCatalog
+from training.data.catalog import EpisodeCatalog
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -122,3 +125,13 @@ def test_reader_rejects_inconsistent_meta(tmp_path):
     info_path.write_text(json.dumps(info | {"codebase_version": "v2.1"}))
     with pytest.raises(LeRobotFormatError, match="codebase_version: expected 'v3.0'"):
         LeRobotV3(tmp_path / "v3")
+
+
+def test_export_command_line(tmp_path):
+    write_store(tmp_path / "r", "R", [4], cameras=("top",), hw=(16, 16))
+    cmd = [sys.executable, "-m", "training.data", "export", str(tmp_path / "r"), "--out", str(tmp_path / "v3")]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["frames"] == 4 and len(LeRobotV3(tmp_path / "v3")) == 1
+    again = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "out: " in again.stderr and "not empty" in again.stderr

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from shared.action_layout import NAMES
 from shared.episodes import Episode, EpisodeFormatError
 from training.data import lerobot_format as F
-from training.data.loader import EpisodeCatalog
+from training.data.catalog import EpisodeCatalog
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from shared.episodes import SOURCES
-from training.data.loader import EpisodeCatalog, EpisodeRef
+from training.data.catalog import EpisodeCatalog, EpisodeRef
 
 RAW_STREAMS = Path("raw") / "streams.npz"
 
