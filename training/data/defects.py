@@ -271,7 +271,7 @@ def inject_defects(rec: HumanRecording, rng: np.random.Generator, rates: DefectR
     def start(dur: float) -> float | None:
         return None if hi - lo - 1.0 - dur <= 0 else rng.uniform(lo + 0.5, hi - 0.5 - dur)
 
-    out = inject_jitter(rec, rng, r.jitter_sigma_s, config) if r.jitter_sigma_s > 0 else rec
+    out = inject_jitter(rec, rng, r.jitter_sigma_s, config) if r.jitter_sigma_s > 0 else HumanRecording(**_copy(rec))
     jumps = sorted(rng.uniform(lo + 0.5, hi - 0.5) for _ in events(r.clock_jumps_per_min))
     for at in jumps:  # in time order, so a jump never moves the hole an earlier one left
         out = inject_clock_jump(out, rng, str(rng.choice(["pose", "video"])), at, rng.uniform(*r.clock_jump_s), config)
