@@ -117,8 +117,10 @@ def report(root: Path, arms: list[str], md: Path, png: Path) -> str:
     table = markdown_table([(a, settings_text(a), summary(c, cfg.coverage_min, cfg.coverage_max))
                             for a, c in curves.items()])
     plot(curves, png, baselines)
-    if "default" in curves:
-        plot({"default": curves["default"]}, png.with_name(png.stem + "_default.png"), baselines)
+    if "default" in curves:  # the shipped (EMA) weights, and the trained weights they average
+        trained = [{"step": r["step"], "psnr": r["raw_psnr"]} for r in curves["default"] if "raw_psnr" in r]
+        plot({"default (EMA: evaluated, selected, shipped)": curves["default"], "default (trained weights)": trained},
+             png.with_name(png.stem + "_default.png"), baselines)
     if md.exists():
         text, start, end = md.read_text(), "<!-- study-table -->", "<!-- /study-table -->"
         if start in text and end in text:

@@ -56,12 +56,13 @@ def _panel(curves: dict[str, list[dict]], key: str, size: tuple[int, int], y_ran
         cv2.putText(img, f"{v:.1f}", (5, py(v) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
         cv2.putText(img, f"{int(s)}", (px(s) - 12, h - bottom + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
                     cv2.LINE_AA)
-    for label, v in hlines.items():
+    for k, (label, v) in enumerate(sorted(hlines.items(), key=lambda kv: kv[1])):
         cv2.line(img, (left, py(v)), (w - right, py(v)), (160, 160, 160), 1, cv2.LINE_AA)
-        cv2.putText(img, label, (left + 4, py(v) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (110, 110, 110), 1,
+        (tw, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.35, 1)
+        cv2.putText(img, label, (w - right - tw - 4, py(v) + (12 if k % 2 == 0 else -3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (110, 110, 110), 1,
                     cv2.LINE_AA)
     for i, (arm, curve) in enumerate(curves.items()):
-        pts = np.array([(px(r["step"]), py(min(max(r[key], y0), y1))) for r in curve], np.int32)
+        pts = np.array([(px(r["step"]), py(min(max(r[key], y0), y1))) for r in curve if key in r], np.int32)
         if len(pts) > 1:
             cv2.polylines(img, [pts], False, COLOURS[i % len(COLOURS)], 2, cv2.LINE_AA)
     cv2.putText(img, title, (left, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -76,9 +77,11 @@ def plot(curves: dict[str, list[dict]], path: Path, baselines: dict | None = Non
     top = _panel(curves, "psnr", (320, 900), (2.0, 16.0), "held-out PSNR [dB] vs the robot view (sim pairs)", hl)
     bottom = _panel(curves, "eval_coverage", (260, 900), (0.0, 1.0), "held-out coverage (unpaired frames)",
                     {"c_min": c_range[0], "c_max": c_range[1]})
-    legend = np.full((22 * ((len(curves) + 2) // 3) + 10, 900, 3), 255, np.uint8)
+    col = max(cv2.getTextSize(a, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)[0][0] for a in curves) + 60
+    cols = max(1, 840 // col)
+    legend = np.full((22 * (-(-len(curves) // cols)) + 10, 900, 3), 255, np.uint8)
     for i, arm in enumerate(curves):
-        x, y = 60 + 280 * (i % 3), 18 + 22 * (i // 3)
+        x, y = 60 + col * (i % cols), 18 + 22 * (i // cols)
         cv2.line(legend, (x, y - 4), (x + 30, y - 4), COLOURS[i % len(COLOURS)], 3, cv2.LINE_AA)
         cv2.putText(legend, arm, (x + 38, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,10 +1,11 @@
 """GeoFormer training, top to bottom: the history buffer, one training step (WGAN-GP critic updates behind the
-score-margin gate, then the predictor update), eval, checkpoint, main. The data (task pools, ``get_batch``, the
-synthetic and sim sources) is ``training.geoformer.data``.
+score-margin gate, then the predictor update, then its EMA), the unpaired held-out eval, checkpoint selection from
+unpaired signals only, checkpoints, main. The data (task pools, ``get_batch``, the synthetic and sim sources) is
+``training.geoformer.data``; why the default recipe looks as it does is docs/geoformer_study.md.
 
-    python -m training.geoformer.train --data DIR --out runs/geo [--config paper] [--iterations N] [--resume CKPT]
-    python -m training.geoformer.train --synthetic --config tiny --out /tmp/geo      # self-contained demo
-    python -m training.geoformer.train --sim 64 --config sim-small --out runs/geo-sim   # MuJoCo ego/top pools
+    python -m training.geoformer.train --sim 64 --config default --threads 1 --out runs/geo-default  # MuJoCo pools
+    python -m training.geoformer.train --data DIR [--heldout-data DIR2] --config default --out runs/geo [--resume CKPT]
+    python -m training.geoformer.train --synthetic --config tiny-default --out /tmp/geo       # self-contained demo
 
 DIR holds one folder per task with ``ego/`` and ``robot/`` image files (PNG/JPEG). Training is unpaired: every ego
 image is paired with a random robot image of the same task's pool (Appendix "Alignment process").
@@ -105,8 +106,7 @@ class Trainer:
             critic_updates += 1
         # predictor: L_G = L_adv + lambda_disp L_disp + lambda_cov L_cov, gradient norm clipped
         self.critic.requires_grad_(False)
-        l_adv = adversarial_loss(self.critic.score(comp))
-        l_adv = l_adv / self.score_unit
+        l_adv = adversarial_loss(self.critic.score(comp)) / self.score_unit  # per-pixel units with "rms"
         self.critic.requires_grad_(True)
         l_disp = displacement_loss(deltas)
         l_cov = coverage_loss(mask, cfg.coverage_min, cfg.coverage_max)
