@@ -150,3 +150,12 @@ def test_bad_arguments_name_the_field(catalog, tmp_path):
     with pytest.raises(ValueError, match="num_samples"):
         MixedWindows(catalog, {"R": 1}, num_samples=-1)
     assert parse_weights("HT=1,R=3") == {"HT": 0.25, "R": 0.75}
+
+
+def test_workers_split_num_samples_and_stay_reproducible(catalog):
+    def steps():
+        ds = MixedWindows(catalog, {"HT": 1, "R": 1}, seed=2, num_samples=10, cameras=("top",))
+        return sorted((b["episode"][i], int(b["step"][i])) for b in DataLoader(ds, batch_size=3, num_workers=2)
+                      for i in range(len(b["step"])))
+    first = steps()
+    assert len(first) == 10 and first == steps()

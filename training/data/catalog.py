@@ -70,3 +70,7 @@ class EpisodeCatalog:
         if e not in self._cache:
             self._cache[e] = Episode(self.episodes[e].path)
         return self._cache[e]
+
+    def release(self, e: int) -> None:
+        """Drop episode ``e`` from the cache (a pass that streams through every episode keeps memory flat)."""
+        self._cache.pop(e, None)

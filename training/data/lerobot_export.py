@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -183,7 +182,7 @@ def export_lerobot(catalog: EpisodeCatalog, out: str | Path, options: ExportOpti
         all_q.append(ep.q)
         all_a.append(ep.action)
         index += n
-        catalog._cache.pop(e, None)  # an export streams: do not keep every episode in memory
+        catalog.release(e)  # an export streams: memory stays flat
     writer.close()
     for v in videos.values():
         v.close()
