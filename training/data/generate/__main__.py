@@ -18,6 +18,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 
+from training.data.generate.hb import PRIMITIVES  # noqa: E402
 from training.data.generate.shards import Shard, run_local, run_shard  # noqa: E402
 from training.data.generate.sources import BROAD, DEFAULT_EPISODES, GenConfig, check_job  # noqa: E402
 
@@ -44,6 +45,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--ray-address", default=None, help="Ray: an existing cluster ('auto'); default: a local one")
     p.add_argument("--seed", type=int, default=0, help="base seed")
     p.add_argument("--hw", type=_hw, default=(96, 128), help="image size HxW")
+    p.add_argument("--primitives", default=",".join(PRIMITIVES), help="HB: comma-separated, of "
+                   + ", ".join(PRIMITIVES))
     p.add_argument("--no-defects", action="store_true", help="do not inject recording defects")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
@@ -52,6 +55,10 @@ def parse(argv=None) -> argparse.Namespace:
         check_job(a.source, a.task)
     except ValueError as e:
         p.error(str(e))
+    a.primitives = tuple(v for v in a.primitives.split(",") if v)
+    bad = [v for v in a.primitives if v not in PRIMITIVES]
+    if bad or not a.primitives:
+        p.error(f"--primitives: unknown {bad}; valid: {', '.join(PRIMITIVES)}")
     a.episodes = DEFAULT_EPISODES[a.source] if a.episodes is None else a.episodes
     if a.episodes < 0 or a.workers < 1:
         p.error("--episodes must be >= 0 and --workers >= 1")
@@ -60,7 +67,7 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     a = parse(argv)
-    cfg = GenConfig(hw=a.hw, seed=a.seed, defects=not a.no_defects)
+    cfg = GenConfig(hw=a.hw, seed=a.seed, defects=not a.no_defects, primitives=a.primitives)
     common = (a.out, a.source, a.task, a.episodes)
     if a.engine == "ray":
         from training.data.generate.ray_engine import run_ray  # noqa: PLC0415 (optional engine, imports ray)

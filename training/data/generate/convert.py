@@ -15,6 +15,7 @@ the episode's partial folder before the writer's atomic commit.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ import pyarrow.parquet as pq
 
 from services.teleop.calibration import calibrate_pivot
 from services.teleop.expert_replay import OperatorGeometry
+from services.teleop.filters import FilterParams
 from services.teleop.hand import HandCalibration
 from services.teleop.poses import SideInput, quat_to_matrix
 from services.teleop.retarget import RetargetConfig, Retargeter
@@ -53,7 +55,14 @@ def retargeter_for(recording: HumanRecording, hz: float = HZ) -> Retargeter:
     frame = OperatorGeometry(tracking_yaw=float(meta["geometry"]["tracking_yaw"])).robot_frame
     hand = HandCalibration.glove() if meta["tracker"]["hand"] == "glove" else HandCalibration.controller()
     config = RetargetConfig(frame=frame, hands={s: hand for s in al.SIDES}).with_dt(1.0 / hz)
-    return Retargeter(config, pivots=pivots)
+    return Retargeter(dataclasses.replace(config, filter=filter_at(1.0 / hz)), pivots=pivots)
+
+
+def filter_at(dt: float, base: FilterParams = FilterParams()) -> FilterParams:
+    """The teleop filter (paper eq. (22), tuned at ``base.dt``) at another sample interval with the same time
+    constant: alpha' = 1 - (1 - alpha)^(dt / base.dt) (an EMA of 0.35 at 90 Hz is 0.73 at 30 Hz)."""
+    k = dt / base.dt
+    return dataclasses.replace(base, alpha_x=1 - (1 - base.alpha_x) ** k, alpha_q=1 - (1 - base.alpha_q) ** k, dt=dt)
 
 
 def retarget_timeline(recording: HumanRecording, hz: float = HZ, retargeter: Retargeter | None = None

@@ -121,6 +121,7 @@ def shard_argv(root, source: str, task: str, episodes: int, shard: Shard, cfg: G
     argv = [sys.executable, "-m", "training.data.generate", "--source", source, "--task", task, "--episodes",
             str(episodes), "--shard", f"{shard.index}/{shard.count}", "--out", str(root), "--seed", str(cfg.seed),
             "--hw", f"{cfg.hw[0]}x{cfg.hw[1]}"]
+    argv += ["--primitives", ",".join(cfg.primitives)]
     return argv + ([] if cfg.defects else ["--no-defects"]) + ([] if progress else ["--no-progress"])
 
 

@@ -45,6 +45,7 @@ class GenConfig:
     defects: bool = True  # inject the defects curation exists for (only where training.data.defects exists)
     defect_rates: dict = field(default_factory=dict)  # passed to inject_defects (its defaults when empty)
     curation: object = None  # a CurationConfig (curate's default when None)
+    primitives: tuple[str, ...] = tuple(PRIMITIVES)  # HB: the primitives drawn from
 
 
 def check_job(source: str, task: str) -> None:
@@ -61,7 +62,7 @@ def job_seed(source: str, index: int, base: int = 0) -> int:
 
 def human_recording(source: str, task: str, seed: int, cfg: GenConfig) -> HumanRecording:
     if source == "HB":
-        return make_broad_recording(seed, hw=cfg.hw, primitives=tuple(PRIMITIVES))
+        return make_broad_recording(seed, hw=cfg.hw, primitives=cfg.primitives)
     return make_task_recording(source, task, seed, hw=cfg.hw)
 
 
