@@ -24,39 +24,7 @@ from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
 from services.alignment.engine import AlignmentEngine, RequestError
-from services.kit import api_key_dependency
-
-
-class BodyLimit:
-    """ASGI middleware: a request body over ``limit`` bytes gets 413 before the app sees it (chunked too)."""
-
-    def __init__(self, app, limit: int):
-        self.app, self.limit = app, limit
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-        declared = dict(scope["headers"]).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            return await self._reject(scope, send, int(declared))
-        messages, size = [], 0
-        while True:
-            msg = await receive()
-            messages.append(msg)
-            size += len(msg.get("body", b""))
-            if size > self.limit:
-                return await self._reject(scope, send, size)
-            if msg["type"] != "http.request" or not msg.get("more_body"):
-                break
-
-        async def replay():
-            return messages.pop(0) if messages else await receive()
-
-        return await self.app(scope, replay, send)
-
-    async def _reject(self, scope, send, size: int):
-        resp = JSONResponse({"detail": f"body: {size} bytes exceed the {self.limit}-byte limit"}, status_code=413)
-        await resp(scope, None, send)
+from services.kit import BodyLimit, api_key_dependency
 
 
 def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_bytes: int = 32 << 20,

@@ -54,7 +54,8 @@ def serve(host: PolicyHost, s: InferenceSettings, *, bus_state: Callable[[], str
           stop: threading.Event | None = None) -> int:
     """HTTP (uvicorn, with the websocket routes) on ``s.port`` and the openpi websocket server on ``s.ws_port`` until
     SIGTERM / SIGINT or ``stop``; prints ``READY http://HOST:PORT ws://HOST:WS_PORT`` once both listen."""
-    app = create_app(host, api_key=s.api_key, checkpoint_root=s.checkpoint_root, bus_state=bus_state)
+    app = create_app(host, api_key=s.api_key, checkpoint_root=s.checkpoint_root, bus_state=bus_state,
+                     max_body_bytes=int(s.max_body_mb * (1 << 20)))
     with OpenpiServer(host, s.host, s.ws_port, api_key=s.api_key) as ws:
         def ready(url: str) -> None:
             log.info("HTTP on %s; openpi websocket on %s (and on %s/ws)", url, ws.url, url.replace("http", "ws", 1))

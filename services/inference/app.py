@@ -7,13 +7,17 @@
                              application/msgpack); either the plain openpi keys (``state``, ``images``, ``prompt``,
                              ...: see ``openpi_wire``) or a full ``Observation`` (it has a "header"). Answer: msgpack
                              when the request was msgpack or Accept asks for it, JSON otherwise; 422 naming the field
-    POST /v1/checkpoint      {"path": "..."}: load a checkpoint and swap it in without a restart
-    POST /v1/reset           policy.reset()
+    POST /v1/checkpoint      {"path": "..."}: load a checkpoint under the checkpoint root and swap it in without a
+                             restart (control plane)
+    POST /v1/reset           policy.reset() (control plane)
     WS   /  and  /ws         the openpi-client websocket protocol (``openpi_wire.OpenpiSession``; ``ws_server``
                              serves the same on its own port, with less overhead per frame)
 
 With ``api_key`` set, every route but /healthz and /metrics needs ``Authorization: Api-Key <key>`` (or
-``Bearer <key>``); a websocket without it is refused at the handshake (HTTP 403).
+``Bearer <key>``); a websocket without it is refused at the handshake (HTTP 403). The control plane (checkpoint
+swap, reset: what drives the robot) is off (403) without a key. A swap only loads files under the checkpoint root
+(403 naming ``path`` otherwise, whether or not the file exists: no probing of the file system). Request bodies over
+``max_body_bytes`` get 413 before they are read into memory.
 
 A request is decoded, validated, answered and encoded in one piece of work, run on the event loop when the host's
 policy is quick (``PolicyHost.quick``) and the payload small, on a worker thread otherwise.
@@ -35,11 +39,12 @@ from shared.errors import DecodeError
 from shared.messages import ActionChunk
 from services.inference.host import INLINE_MAX_BYTES, PolicyHost
 from services.inference.openpi_wire import OpenpiSession, decode_body
-from services.kit import api_key_dependency, websocket_authorized
+from services.kit import BodyLimit, api_key_dependency, control_plane_dependency, websocket_authorized
 
 log = logging.getLogger("ew2d.inference.http")
 MSGPACK_TYPES = ("application/msgpack", "application/x-msgpack", "application/vnd.msgpack")
 INLINE_MAX_JSON_BYTES = 64 << 10  # JSON parses ~100x slower than msgpack
+MAX_BODY_BYTES = 16 << 20  # three 480x640 raw images as msgpack are ~2.8 MB; as JSON lists ~12 MB
 
 
 def _host(request: Request) -> PolicyHost:
@@ -123,11 +128,17 @@ async def act(request: Request, host: Host) -> Response:
                     headers={"x-infer-ms": f"{infer_s * 1e3:.3f}"})
 
 
-@v1.post("/checkpoint")
+control = APIRouter(prefix="/v1")
+
+
+@control.post("/checkpoint")
 async def swap_checkpoint(req: CheckpointRequest, request: Request, host: Host) -> dict:
     root = request.app.state.checkpoint_root
+    if root is None:
+        raise HTTPException(403, detail="path: runtime swaps are off: no checkpoint root (--checkpoint-root, or "
+                                        "the folder of --checkpoint)")
     path = Path(req.path).expanduser().resolve()
-    if root is not None and not path.is_relative_to(Path(root).resolve()):
+    if not path.is_relative_to(Path(root).resolve()):
         raise HTTPException(403, detail=f"path: outside the allowed checkpoint root {root}")
     try:
         return await to_thread.run_sync(host.load, str(path))
@@ -135,7 +146,7 @@ async def swap_checkpoint(req: CheckpointRequest, request: Request, host: Host) 
         raise HTTPException(400, detail=f"path: {e}") from None
 
 
-@v1.post("/reset")
+@control.post("/reset")
 def reset(host: Host) -> dict:
     host.reset()
     return {"status": "ok"}
@@ -173,13 +184,15 @@ async def openpi_ws(ws: WebSocket, host: Annotated[PolicyHost, Depends(_ws_host)
 
 
 def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root: Path | None = None,
-               bus_state: Callable[[], str] | None = None) -> FastAPI:
+               bus_state: Callable[[], str] | None = None, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     """The app over ``host``; ``bus_state()`` ("connected" | "connecting") is reported by /healthz (none:
-    "disabled")."""
+    "disabled"). ``checkpoint_root`` None: no runtime swaps."""
     app = FastAPI(title="EgoWild2Dex inference", version="1")
     app.state.host, app.state.api_key = host, api_key
     app.state.checkpoint_root, app.state.bus_state = checkpoint_root, bus_state
     app.include_router(health)
     app.include_router(v1, dependencies=[Depends(api_key_dependency(api_key))])
+    app.include_router(control, dependencies=[Depends(control_plane_dependency(api_key))])
     app.include_router(openpi)
+    app.add_middleware(BodyLimit, limit=max_body_bytes)
     return app

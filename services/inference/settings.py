@@ -28,7 +28,9 @@ class InferenceSettings(BaseSettings):
     api_key: str | None = Field(None, description="require 'Authorization: Api-Key <key>' (or Bearer) on HTTP and ws")
     # model
     checkpoint: Path | None = Field(None, description="policy checkpoint (.safetensors); none = a fresh model")
-    checkpoint_root: Path | None = Field(None, description="runtime swaps may only load checkpoints under this")
+    checkpoint_root: Path | None = Field(None, description="runtime swaps (POST /v1/checkpoint, needs --api-key) "
+                                         "may only load checkpoints under this (default: the folder of --checkpoint)")
+    max_body_mb: float = Field(16.0, gt=0.0, le=1024.0, description="HTTP request bodies above this get 413")
     config: str = Field("cpu-small", description="model config of the fresh model (cpu-small, gpu-base, ...)")
     seed: int = Field(0, description="weight init of the fresh model and base of the per-observation noise seed")
     num_steps: int | None = Field(None, ge=1, le=1000, description="flow-matching Euler steps (default: config's)")
@@ -57,4 +59,6 @@ class InferenceSettings(BaseSettings):
     def _ws_port(self) -> InferenceSettings:
         if self.ws_port is None:
             self.ws_port = self.port + 1 if 0 < self.port < 65535 else 0
+        if self.checkpoint_root is None and self.checkpoint is not None:
+            self.checkpoint_root = self.checkpoint.expanduser().resolve().parent
         return self

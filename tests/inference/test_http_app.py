@@ -96,12 +96,14 @@ def test_metadata_health_metrics(client):
     assert "ew2d_inference_obs_to_chunk_seconds" in text
 
 
-def test_checkpoint_swap_without_restart(client, model_policy, tmp_path):
+def test_checkpoint_swap_without_restart(model_policy, tmp_path):
     import torch
 
     torch.manual_seed(99)
     from training.policy import PolicyModel, get_config
 
+    host = PolicyHost(model_policy, loader=lambda p: LocalModelPolicy.from_checkpoint(p, device="cpu", seed=0))
+    client = TestClient(create_app(host, api_key="k", checkpoint_root=tmp_path), headers={"authorization": "Api-Key k"})
     other = PolicyModel(get_config("cpu-small"))
     path = save_checkpoint(tmp_path / "new.safetensors", other, extra={"policy_id": "new-one"})
     obs = codec.encode(make_obs(seed=4))
@@ -113,6 +115,43 @@ def test_checkpoint_swap_without_restart(client, model_policy, tmp_path):
     bad = client.post("/v1/checkpoint", json={"path": str(tmp_path / "nope.safetensors")})
     assert bad.status_code == 400 and bad.json()["detail"].startswith("path")
     assert client.get("/v1/metadata").json()["policy_id"] == "new-one"  # a failed swap keeps the current one
+
+
+def test_the_control_plane_is_off_without_a_key_and_swaps_stay_under_the_root(client, tmp_path):
+    """No key: anyone reaching the server could swap the policy that drives the robot, so checkpoint and reset are
+    off. With a key: a path outside the root is refused the same whether or not it exists (no probing)."""
+    for route, body in (("/v1/checkpoint", {"path": "/etc/passwd"}), ("/v1/reset", None)):
+        r = client.post(route, json=body)
+        assert r.status_code == 403 and "--api-key" in r.json()["detail"]
+    host = PolicyHost(ScriptedExpert())
+    (tmp_path / "root").mkdir()
+    auth = {"authorization": "Api-Key k"}
+    with TestClient(create_app(host, api_key="k", checkpoint_root=tmp_path / "root")) as c:
+        assert c.post("/v1/checkpoint", json={"path": "/etc/passwd"}).status_code == 401  # no key sent
+        exists = c.post("/v1/checkpoint", json={"path": "/etc/passwd"}, headers=auth)
+        missing = c.post("/v1/checkpoint", json={"path": "/etc/no-such-file"}, headers=auth)
+        escape = c.post("/v1/checkpoint", json={"path": str(tmp_path / "root" / ".." / "x.safetensors")}, headers=auth)
+        for r in (exists, missing, escape):
+            assert r.status_code == 403 and r.json()["detail"].startswith("path: outside the allowed checkpoint root")
+        assert exists.json()["detail"].replace("passwd", "") == missing.json()["detail"].replace("no-such-file", "")
+        assert c.post("/v1/reset", headers=auth).status_code == 200
+    with TestClient(create_app(host, api_key="k")) as c:  # a key but no root: no swaps
+        r = c.post("/v1/checkpoint", json={"path": str(tmp_path / "x")}, headers=auth)
+        assert r.status_code == 403 and "no checkpoint root" in r.json()["detail"]
+
+
+def test_a_body_over_the_limit_is_refused_before_it_is_read():
+    host = PolicyHost(ScriptedExpert())
+    with TestClient(create_app(host, max_body_bytes=1 << 20)) as c:
+        r = c.post("/v1/act", content=b"x" * ((1 << 20) + 1), headers=MP)
+        assert r.status_code == 413 and r.json()["detail"].startswith("body: ")
+
+        def chunked():  # no Content-Length: refused while it streams
+            for _ in range(40):
+                yield b"y" * 65536
+
+        r = c.post("/v1/act", content=chunked(), headers=MP)
+        assert r.status_code == 413 and "limit" in r.json()["detail"]
 
 
 def test_api_key_required_when_configured():

@@ -31,8 +31,9 @@ def stack(tmp_path_factory):
     wait_line(router, "READY")
     env = {**router_env(zport), "EW2D_KEY_PREFIX": "ew2d"}
     hport, wsport = free_port(), free_port()
+    ckpt = tmp_path_factory.mktemp("ckpt")
     server = spawn("services.inference", "--port", str(hport), "--ws-port", str(wsport), "--api-key", KEY,
-                   "--instance", "inf-test", env=env)
+                   "--instance", "inf-test", "--checkpoint-root", str(ckpt), env=env)
     try:
         line = wait_line(server, "READY")
         assert line.split() == ["READY", f"http://127.0.0.1:{hport}", f"ws://127.0.0.1:{wsport}"]
@@ -42,7 +43,7 @@ def stack(tmp_path_factory):
             with open_session(BusSettings()) as session:
                 yield {"session": session, "url": f"http://127.0.0.1:{hport}", "port": hport, "env": env,
                        "ws": f"ws://127.0.0.1:{wsport}",
-                       "server": server, "tmp": tmp_path_factory.mktemp("ckpt")}
+                       "server": server, "tmp": ckpt}
     finally:
         stop(server)
         stop(router)
