@@ -17,4 +17,7 @@ COPY services ./services
 COPY training ./training
 COPY robot_runtime ./robot_runtime
 COPY robot_model ./robot_model
+# the shipped GeoFormer model (the alignment service's default); a pip install has no models/ beside the package
+COPY models ./models
+ENV EW2D_ALIGN_MODEL_DIR=/app/models
 RUN pip install ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} ".${EXTRAS:+[$EXTRAS]}"
