@@ -13,6 +13,7 @@ import subprocess
 
 import ray
 
+from shared.episodes import EpisodeStore
 from training.data.generate.shards import Shard, shard_argv
 from training.data.generate.sources import GenConfig
 
@@ -27,6 +28,7 @@ def _run(argv: list[str]) -> dict:
 def run_ray(root, source: str, task: str, episodes: int, shards: int, cfg: GenConfig = GenConfig(),
             address: str | None = None, num_cpus: int | None = None) -> list[dict]:
     """One Ray task per shard; ``address``: an existing cluster (None: start a local one of ``num_cpus``)."""
+    EpisodeStore(root)  # created once by the driver (concurrent creators race on dataset.json's temporary file)
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, num_cpus=None if address else num_cpus, include_dashboard=False,

@@ -128,6 +128,7 @@ def shard_argv(root, source: str, task: str, episodes: int, shard: Shard, cfg: G
 def run_local(root, source: str, task: str, episodes: int, workers: int, cfg: GenConfig = GenConfig(),
               progress: bool = True) -> list[int]:
     """``workers`` shard processes at once (each its own GL context); returns their exit codes."""
+    EpisodeStore(root)  # created once, here: concurrent creators race on dataset.json's temporary file
     procs = [subprocess.Popen(shard_argv(root, source, task, episodes, Shard(i, workers), cfg, progress))
              for i in range(workers)]
     return [p.wait() for p in procs]
