@@ -75,3 +75,9 @@ def test_config_json_round_trip_and_unknown_field():
 def test_bad_defect_rates_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"DefectRates.{field}"):
         DefectRates(**{field: value})
+
+
+def test_report_dict_round_trip_is_plain_json():
+    rep = curate(_defective(0, 30.0)).report
+    raw = json.loads(json.dumps(rep.to_dict()))
+    assert CurationReport.from_dict(raw) == rep

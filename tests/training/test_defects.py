@@ -106,3 +106,19 @@ def test_each_side_dropout_is_caught(side):
     out = inject_dropout(clean_recording(20.0), RNG(0), 8.0, 1.0, (side,))
     res = curate(out)
     assert res.report.injected_removed["dropout"] == res.report.injected["dropout"] > 0
+
+
+def test_rates_come_from_plain_values_too():
+    clean = clean_recording(60.0)
+    a = inject_defects(clean, RNG(3), {"walks_per_min": 2.0, "walk_m": [1.0, 1.5]})
+    b = inject_defects(clean, RNG(3), DefectRates(walks_per_min=2.0, walk_m=(1.0, 1.5)))
+    assert a.meta["defects"] == b.meta["defects"]
+    with pytest.raises(ValueError, match="DefectRates.walks: unknown field"):
+        inject_defects(clean, RNG(3), {"walks": 2.0})
+
+
+def test_blur_of_an_unmeasured_recording_ruins_nothing():
+    rec = clean_recording(10.0)
+    rec.sharpness[:] = 0.0  # rendered off: no sharpness score
+    out = inject_blur(rec, RNG(0), 4.0, 1.0)
+    assert out.meta["defects"][0]["ruined"] == [] and not (curate(out).removed_by != "").any()

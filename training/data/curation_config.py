@@ -32,8 +32,10 @@ class CurationConfig:
     vertical_axis: int = 2  # ours: the world's up axis (MuJoCo: z), dropped for "horizontal" displacement
     # ours: "quality-control intervals with image blur" has no number in the paper. A frame is blurred when its
     # sharpness is below blur_ratio x the recording's blur_reference_quantile sharpness, or below min_sharpness
-    # (absolute; 0 = off, since the Laplacian-variance scale depends on the camera and the scene)
-    blur_ratio: float = 0.5
+    # (absolute; 0 = off, since the Laplacian-variance scale depends on the camera and the scene). Measured on the
+    # sim's 96x128 renders (HT, HB, G): clean frames stay above 0.41 x q0.9; a GaussianBlur of sigma 1 px drops a
+    # frame to 0.04 x its own sharpness, sigma 2 px to 0.007
+    blur_ratio: float = 0.2
     blur_reference_quantile: float = 0.9
     min_sharpness: float = 0.0
     min_valid_ratio: float = 0.5  # paper: recordings with a valid ratio below 0.5 are discarded

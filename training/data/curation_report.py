@@ -9,6 +9,7 @@ many of them were removed, and how many clean frames were removed besides (short
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 # The filters in the order curation applies them (the paper's order), with the rule each applies.
@@ -62,6 +63,14 @@ class CurationReport:
         for r in reports[1:]:
             out = out + r
         return out
+
+    def to_dict(self) -> dict:
+        """Plain JSON values (episode metadata)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> "CurationReport":
+        return cls(**raw)
 
     def seconds(self, frames: int) -> float:
         return frames / self.hz

@@ -43,7 +43,7 @@ class DefectRates:
     walk_hidden_p: float = 0.5  # chance that the hands leave the view while walking
     blurs_per_min: float = 0.5
     blur_s: tuple[float, float] = (0.3, 1.5)
-    blur_sigma: tuple[float, float] = (2.0, 4.0)  # cv2.GaussianBlur sigma [px] when the recording has frames
+    blur_sigma: tuple[float, float] = (1.0, 3.0)  # cv2.GaussianBlur sigma [px] when the recording has frames
     blur_factor: float = 0.1  # the sharpness drop when it has none
     out_of_view_per_min: float = 0.5
     out_of_view_s: tuple[float, float] = (1.0, 4.0)
@@ -65,6 +65,15 @@ class DefectRates:
                 raise ValueError(f"DefectRates.{name}: expected within [0, 1], got {getattr(self, name)!r}")
         if self.walk_speed_mps[0] <= 0 or self.walk_m[0] <= 0:
             raise ValueError("DefectRates.walk_speed_mps / walk_m: expected > 0")
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> "DefectRates":
+        """From plain values (JSON, a command line): ranges as 2-item lists; an unknown key names itself."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        for k in raw:
+            if k not in names:
+                raise ValueError(f"DefectRates.{k}: unknown field (valid: {sorted(names)})")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
 
     @classmethod
     def none(cls) -> "DefectRates":
@@ -229,9 +238,10 @@ def inject_blur(rec: HumanRecording, rng: np.random.Generator, t0: float, dur: f
             after = np.array([laplacian_sharpness(frames[i]) for i in sel])
             ratios.append(np.where(before > 0, after / np.maximum(before, 1e-12), 1.0))
         drop = np.mean(ratios, axis=0)
+    before = d["sharpness"][sel].copy()
     d["sharpness"][sel] *= drop
     hit = np.zeros(len(vt), bool)
-    hit[sel[drop < config.blur_ratio]] = True
+    hit[sel[d["sharpness"][sel] < config.blur_ratio * before]] = True  # a zero score (not measured) stays unruined
     return _finish(d, kind="blur", filter="blur", span=(t0, t0 + dur), ruined=_cells(d, vt, hit),
                    sigma=float(sigma) if d["frames"] else None, mean_drop=float(np.mean(drop)) if len(sel) else 1.0)
 
@@ -257,11 +267,12 @@ def inject_dropout(rec: HumanRecording, rng: np.random.Generator, t0: float, dur
                    sides=list(sides))
 
 
-def inject_defects(rec: HumanRecording, rng: np.random.Generator, rates: DefectRates = DefectRates(),
+def inject_defects(rec: HumanRecording, rng: np.random.Generator, rates: DefectRates | dict = DefectRates(),
                    config: CurationConfig = CurationConfig()) -> HumanRecording:
-    """A random mix by ``rates``: timestamp faults first (jitter, clock jumps, gaps), then walks, blur, hidden
-    hands and tracking dropouts on the final clocks; events are placed uniformly and may overlap."""
-    r = rates
+    """A random mix by ``rates`` (a ``DefectRates`` or its fields as a dict): timestamp faults first (jitter,
+    clock jumps, gaps), then walks, blur, hidden hands and tracking dropouts on the final clocks; events are placed
+    uniformly and may overlap."""
+    r = rates if isinstance(rates, DefectRates) else DefectRates.from_dict(rates)
     lo, hi = float(rec.video_t[0]), float(rec.video_t[-1])
     minutes = (hi - lo) / 60.0
 
