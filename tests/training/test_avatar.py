@@ -13,12 +13,13 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from services.robot_sim.avatar import SKIN_TONES, HumanScene  # noqa: E402
-from services.robot_sim.ego_camera import EgoCamera  # noqa: E402
+from services.robot_sim.ego_camera import EGOWILD_ROTATION_DEG_S, EgoCamera, cumulative_rotation_rate  # noqa: E402
 from services.robot_sim.model import names  # noqa: E402
 from services.robot_sim.rendering import Snapshot  # noqa: E402
 from services.robot_sim.tasks import make_task  # noqa: E402
 from services.robot_sim.tasks.pick_place import BLOCK_HALF  # noqa: E402
 from services.robot_sim.tasks.script import HAND_OPEN, HAND_POWER, palm_down  # noqa: E402
+from services.teleop.poses import quat_to_matrix  # noqa: E402
 from training.data.generate.follow import KinematicGrasp  # noqa: E402
 from training.data.generate.ht import make_task_recording  # noqa: E402
 
@@ -100,4 +101,5 @@ def test_an_ht_recording_shows_both_hands_from_the_moving_head():
     assert rec.hands_visible.mean() > 0.9 and rec.meta["grasps"] >= 1
     skin = np.array([skin_pixels(f, rec.meta["skin"]).sum() for f in frames[::30]])
     assert (skin > 10).all(), skin
-    assert len(np.unique(np.round(rec.head_quat, 4), axis=0)) > 0.9 * len(rec.head_quat)  # the head keeps moving
+    rots = [quat_to_matrix(q) for q in rec.head_quat]  # the head moves at EgoWild's rate (15.93 deg/s over 30 s)
+    assert cumulative_rotation_rate(rots, 1 / 30) == pytest.approx(EGOWILD_ROTATION_DEG_S, rel=0.35)

@@ -15,7 +15,8 @@ from services.robot_sim.tasks.base import Subtask, Task
 from services.robot_sim.tasks.objects import ENV, set_free_pose, yaw_quat
 
 SHAPES = ("box",) * 4 + ("cylinder",) * 3 + ("sphere",) * 2
-COLOURS = {"red": (0.85, 0.15, 0.12), "green": (0.2, 0.7, 0.25), "blue": (0.15, 0.3, 0.85), "yellow": (0.92, 0.82, 0.15),
+COLOURS = {"red": (0.85, 0.15, 0.12), "green": (0.2, 0.7, 0.25), "blue": (0.15, 0.3, 0.85),
+           "yellow": (0.92, 0.82, 0.15),
            "orange": (0.95, 0.5, 0.1), "purple": (0.55, 0.25, 0.7), "white": (0.92, 0.92, 0.9),
            "black": (0.1, 0.1, 0.12), "pink": (0.95, 0.55, 0.7), "grey": (0.5, 0.5, 0.52), "brown": (0.45, 0.3, 0.18)}
 TABLE_TONES = ((0.62, 0.5, 0.38), (0.85, 0.85, 0.82), (0.3, 0.32, 0.35), (0.5, 0.35, 0.25), (0.7, 0.75, 0.8))
