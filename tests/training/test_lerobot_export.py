@@ -135,3 +135,16 @@ def test_export_command_line(tmp_path):
     assert json.loads(proc.stdout)["frames"] == 4 and len(LeRobotV3(tmp_path / "v3")) == 1
     again = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "out: " in again.stderr and "not empty" in again.stderr
+
+
+def test_image_stats_from_histograms_equal_stats_of_the_pixels():
+    rng = np.random.default_rng(0)
+    a, b = rng.integers(0, 256, (3, 7, 5, 3), np.uint8), rng.integers(40, 90, (2, 7, 5, 3), np.uint8)
+    pooled = F.image_stats(F.pixel_histogram(a) + F.pixel_histogram(b), 5)  # histograms of two episodes add up
+    direct = F.array_stats(np.concatenate([a, b]).reshape(-1, 3) / 255.0)
+    for k, v in direct.items():
+        if k != "count":
+            np.testing.assert_allclose(pooled[k].reshape(3), v, rtol=1e-9, atol=1e-12, err_msg=k)
+    assert pooled["count"].tolist() == [5] and pooled["mean"].shape == (3, 1, 1)
+    with pytest.raises(ValueError, match="frames: expected uint8"):
+        F.pixel_histogram(np.zeros((2, 4, 4), np.uint8))

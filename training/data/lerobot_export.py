@@ -175,8 +175,10 @@ def export_lerobot(catalog: EpisodeCatalog, out: str | Path, options: ExportOpti
         for c, key in keys.items():
             frames = [ep.frame(c, t) for t in range(n)]
             row |= videos[c].add_episode(frames)
-            stats[key] = F.image_stats(np.stack(frames[::opt.image_stats_every]))
-            img_stats[key].append(stats[key])
+            sampled = np.stack(frames[::opt.image_stats_every])
+            hist = F.pixel_histogram(sampled)
+            stats[key] = F.image_stats(hist, len(sampled))
+            img_stats[key].append((hist, len(sampled)))
         row |= {f"stats/{k}/{s}": np.asarray(v).tolist() for k, st in stats.items() for s, v in st.items()}
         rows.append(row)
         all_q.append(ep.q)
@@ -201,22 +203,16 @@ def export_lerobot(catalog: EpisodeCatalog, out: str | Path, options: ExportOpti
 
 
 def _dataset_stats(rows: list[dict], q: np.ndarray, a: np.ndarray, img_stats: dict, fps: int) -> dict:
-    """Vectors exactly over every frame; images by pooling the per-episode sampled-frame stats (count-weighted
-    mean and variance, overall min/max, count-weighted quantiles: an approximation, as LeRobot's own aggregation)."""
+    """Vectors over every frame; images over every ``image_stats_every``-th frame of each episode (pixel
+    histograms summed over episodes, so the pooled quantiles are exact, not averaged per episode)."""
     lengths = [r["length"] for r in rows]
     frame_index = np.concatenate([np.arange(k) for k in lengths]).astype(np.float64)[:, None]
     out = {F.STATE_KEY: F.array_stats(q), F.ACTION_KEY: F.array_stats(a),
            "timestamp": F.array_stats(frame_index / fps), "frame_index": F.array_stats(frame_index),
            "index": F.array_stats(np.arange(len(q), dtype=np.float64)[:, None]),
            "episode_index": F.array_stats(np.repeat(np.arange(len(rows)), lengths)[:, None])}
-    for key, per_ep in img_stats.items():
-        w = np.array([s["count"][0] for s in per_ep], np.float64)
-        mean = sum(wi * s["mean"] for wi, s in zip(w, per_ep)) / w.sum()
-        var = sum(wi * (s["std"] ** 2 + (s["mean"] - mean) ** 2) for wi, s in zip(w, per_ep)) / w.sum()
-        agg = {"min": np.min([s["min"] for s in per_ep], 0), "max": np.max([s["max"] for s in per_ep], 0),
-               "mean": mean, "std": np.sqrt(var), "count": np.array([int(w.sum())])}
-        agg |= {k: sum(wi * s[k] for wi, s in zip(w, per_ep)) / w.sum() for k in per_ep[0] if k.startswith("q")}
-        out[key] = agg
+    for key, per_ep in img_stats.items():  # exact over the sampled frames: histograms add up
+        out[key] = F.image_stats(sum(h for h, _ in per_ep), sum(k for _, k in per_ep))
     return out
 
 

@@ -56,11 +56,35 @@ def array_stats(x: np.ndarray, axis=0, keepdims: bool = False) -> dict[str, np.n
     return out
 
 
-def image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-channel stats of RGB uint8 frames (N, H, W, 3) scaled to [0, 1], shaped (3, 1, 1) as LeRobot keeps them."""
-    x = np.asarray(frames, np.float64).reshape(-1, 3) / 255.0
-    st = array_stats(x)
-    return {k: (v if k == "count" else v.reshape(3, 1, 1)) for k, v in st.items()} | {"count": np.array([len(frames)])}
+def pixel_histogram(frames: np.ndarray) -> np.ndarray:
+    """RGB uint8 frames (N, H, W, 3) -> per-channel value counts (3, 256); histograms of episodes add up."""
+    x = np.asarray(frames)
+    if x.dtype != np.uint8 or x.ndim != 4 or x.shape[-1] != 3:
+        raise ValueError(f"frames: expected uint8 (N, H, W, 3), got {x.dtype} {x.shape}")
+    return np.stack([np.bincount(x[..., c].ravel(), minlength=256) for c in range(3)]).astype(np.int64)
+
+
+def image_stats(hist: np.ndarray, num_frames: int) -> dict[str, np.ndarray]:
+    """Per-channel stats of pixels scaled to [0, 1] from their histogram (3, 256), exactly what ``array_stats``
+    gives on the pixels (quantiles with linear interpolation, as numpy's default), shaped (3, 1, 1) as LeRobot
+    keeps image stats; ``count`` is the number of frames."""
+    v = np.arange(256) / 255.0
+    n = hist.sum(1)
+    mean = hist @ v / n
+    std = np.sqrt(np.maximum(hist @ v ** 2 / n - mean ** 2, 0.0))
+    nz = [np.flatnonzero(h) for h in hist]
+    out = {"min": np.array([v[z[0]] for z in nz]), "max": np.array([v[z[-1]] for z in nz]), "mean": mean,
+           "std": std}
+    cum = np.cumsum(hist, 1)
+
+    def kth(k: np.ndarray) -> np.ndarray:  # the k-th smallest pixel value per channel (0-based)
+        return v[[np.searchsorted(cum[c], k[c], side="right") for c in range(3)]]
+
+    for q in QUANTILES:
+        pos = q * (n - 1)
+        lo, hi = np.floor(pos).astype(np.int64), np.ceil(pos).astype(np.int64)
+        out[f"q{round(q * 100):02d}"] = kth(lo) + (pos - lo) * (kth(hi) - kth(lo))
+    return {k: val.reshape(3, 1, 1) for k, val in out.items()} | {"count": np.array([int(num_frames)])}
 
 
 def jsonable(stats: dict) -> dict:
