@@ -8,6 +8,8 @@ import subprocess
 import sys
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from tests.conftest import REPO
@@ -35,13 +37,14 @@ def test_cumulative_rotation_of_known_motions():
 def stores(tmp_path_factory):
     root = tmp_path_factory.mktemp("stats")
     write_store(root / "hb", "HB", [30, 60], cameras=("top",), hw=(16, 16), instructions=["a", "b"],
-                meta_extra={"objects": [{"category": "cup"}, {"category": "box"}], "head_rotation_deg": 16.0})
+                meta_extra={"objects": [{"category": "cup"}, {"shape": "box"}], "head_rotation_deg": 16.0})
     write_store(root / "ht", "HT", [30], cameras=("top",), hw=(16, 16), instructions=["a"],
-                meta_extra={"object_categories": ["cup", "lid"]})
-    # HT's only episode has raw head orientations: 30 frames turning 0.5 deg each at 30 Hz = 15 deg/s
+                meta_extra={"recording": {"object_categories": ["cup", "lid"]}})  # as the converter keeps it
+    # HT's only episode has raw head orientations beside its steps: 30 steps turning 0.5 deg each (the video
+    # clock 1/30 s apart) = 15 deg/s
     ht_ep = next((root / "ht" / "episodes").glob("episode_*"))
-    (ht_ep / "raw").mkdir()
-    np.savez(ht_ep / "raw" / "streams.npz", head_quat=yaw_quats(np.arange(31) * 0.5), video_t=np.arange(31) / 30)
+    quats = pa.array(yaw_quats(np.arange(30) * 0.5).tolist(), pa.list_(pa.float64(), 4))
+    pq.write_table(pa.table({"video_t": np.arange(30) / 30, "head_quat": quats}), ht_ep / "signals.parquet")
     write_store(root / "r", "R", [90], cameras=("top",), hw=(16, 16), instructions=["c"])
     return [root / "hb", root / "ht", root / "r"]
 
@@ -53,10 +56,10 @@ def test_table_per_source_and_total(stores):
     assert (hb["episodes"], hb["frames"], hb["unique_instructions"], hb["object_categories"]) == (2, 90, 2, 2)
     assert hb["hours"] == pytest.approx(90 / 30 / 3600)
     assert hb["head_rotation_deg_per_s"] == pytest.approx(32.0 / 3.0)  # 2 x 16 deg over 1 s + 2 s
-    assert ht["head_rotation_deg_per_s"] == pytest.approx(15.0)  # from the raw signals
+    assert ht["head_rotation_deg_per_s"] == pytest.approx(15.0)  # from the raw signals (29 x 0.5 deg in 29/30 s)
     assert r["head_rotation_deg_per_s"] is None and r["object_categories"] == 0
     assert (tot["episodes"], tot["frames"], tot["unique_instructions"], tot["object_categories"]) == (4, 210, 3, 3)
-    assert tot["head_rotation_deg_per_s"] == pytest.approx((32.0 + 15.0) / (3.0 + 1.0))
+    assert tot["head_rotation_deg_per_s"] == pytest.approx((32.0 + 14.5) / (3.0 + 29 / 30))
     md = to_markdown(table)
     assert "| R | 1 | 0.001 | 90 | 1 | 0 | N/A |" in md and md.splitlines()[-1].startswith("| Total | 4 |")
 

@@ -3,12 +3,13 @@ categories, mean cumulative head rotation 15.93 deg/s), per source and in total,
 
     python -m training.data stats data/hb data/ht data/glove data/robot [--json table.json]
 
-Read from each episode: its steps (length, per-step instruction) and meta.json:
-  - object categories: ``meta["object_categories"]`` (list of names) or ``meta["objects"]`` (names, or dicts with
-    a ``category``);
-  - head rotation: ``meta["head_rotation_deg"]`` (cumulative degrees over the episode), else
-    ``meta["head_rotation_deg_per_s"]``, else the raw head orientations ``<episode>/raw/streams.npz``
-    (``head_quat`` (M, 4) w,x,y,z and ``video_t`` (M,) s, the ``HumanRecording`` stream names); N/A without any.
+Read from each episode: its steps (length, per-step instruction) and meta.json, where a key is looked up in the
+meta and then in ``meta["recording"]`` (the raw recording's meta, which the human-data converter keeps):
+  - object categories: ``object_categories`` (names), else ``objects`` (names, or dicts with a ``category`` or
+    ``shape``);
+  - head rotation: ``head_rotation_deg`` (cumulative degrees over the episode), else ``head_rotation_deg_per_s``,
+    else the raw signals beside the steps (``meta["signals"]``, default ``signals.parquet``) when they hold
+    ``head_quat`` (w, x, y, z per step) and ``video_t`` [s]; N/A without any (robot episodes).
 The rotation rate of a set of episodes is their summed cumulative rotation over their summed duration.
 """
 
@@ -24,7 +25,7 @@ import pyarrow.parquet as pq
 from shared.episodes import SOURCES
 from training.data.catalog import EpisodeCatalog, EpisodeRef
 
-RAW_STREAMS = Path("raw") / "streams.npz"
+SIGNALS_FILE = "signals.parquet"  # the converter's raw signals beside steps.parquet
 
 
 def cumulative_rotation_deg_per_s(quat: np.ndarray, t: np.ndarray) -> tuple[float, float]:
@@ -41,25 +42,33 @@ def cumulative_rotation_deg_per_s(quat: np.ndarray, t: np.ndarray) -> tuple[floa
     return float(np.degrees(2 * np.arccos(dots)).sum()), float(t[-1] - t[0])
 
 
+def _lookup(meta: dict, key: str):
+    rec = meta.get("recording")
+    return meta.get(key, rec.get(key) if isinstance(rec, dict) else None)
+
+
 def _categories(meta: dict) -> set[str]:
-    cats = meta.get("object_categories")
+    cats = _lookup(meta, "object_categories")
     if cats is None:
-        cats = [o.get("category") if isinstance(o, dict) else o for o in meta.get("objects", ())]
+        objs = _lookup(meta, "objects") or ()
+        cats = [o.get("category", o.get("shape")) if isinstance(o, dict) else o for o in objs]
     return {str(c) for c in cats if c}
 
 
 def _head_rotation(ref: EpisodeRef, fps: float) -> tuple[float, float] | None:
     """(cumulative deg, duration s) of one episode, or None when it records no head motion."""
     duration = ref.num_steps / fps
-    if "head_rotation_deg" in ref.meta:
-        return float(ref.meta["head_rotation_deg"]), duration
-    if "head_rotation_deg_per_s" in ref.meta:
-        return float(ref.meta["head_rotation_deg_per_s"]) * duration, duration
-    raw = ref.path / RAW_STREAMS
-    if raw.is_file():
-        with np.load(raw, allow_pickle=False) as z:
-            if "head_quat" in z and "video_t" in z:
-                return cumulative_rotation_deg_per_s(z["head_quat"], z["video_t"])
+    if (deg := _lookup(ref.meta, "head_rotation_deg")) is not None:
+        return float(deg), duration
+    if (rate := _lookup(ref.meta, "head_rotation_deg_per_s")) is not None:
+        return float(rate) * duration, duration
+    signals = ref.path / str(ref.meta.get("signals", SIGNALS_FILE))
+    if signals.is_file():
+        names = pq.read_schema(signals).names
+        if "head_quat" in names and "video_t" in names:
+            t = pq.read_table(signals, columns=["head_quat", "video_t"])
+            quat = np.array(t.column("head_quat").to_pylist(), np.float64)
+            return cumulative_rotation_deg_per_s(quat, t.column("video_t").to_numpy())
     return None
 
 
