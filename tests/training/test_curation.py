@@ -30,7 +30,7 @@ def test_clean_recording_is_kept_whole_as_one_episode():
     (lambda r: inject_stream_gap(r, RNG(4), "pose", 20.0, 0.2), "pose_timestamp"),
     (lambda r: inject_stream_gap(r, RNG(5), "video", 20.0, 0.2), "video_timestamp"),
     (lambda r: inject_clock_jump(r, RNG(6), "pose", 25.0, 0.06), "pose_timestamp"),
-    (lambda r: inject_clock_jump(r, RNG(7), "video", 25.0, 0.08), ("video_timestamp", "pose_timestamp")),
+    (lambda r: inject_clock_jump(r, RNG(7), "video", 25.0, 0.08), "video_timestamp"),
 ], ids=["out_of_view", "walking", "blur", "dropout", "pose_gap", "video_gap", "pose_jump", "video_jump"])
 def test_each_filter_removes_exactly_its_defect(inject, expected):
     res = check_exact(inject(clean_recording(40.0)), expected)

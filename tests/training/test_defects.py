@@ -69,7 +69,10 @@ def test_timestamp_faults_change_the_clocks_as_stated():
     assert 0 < np.abs(jit.pose_t - rec.pose_t).max() <= 0.004 + 1e-9 and np.all(np.diff(jit.pose_t) > 0)
     assert jit.meta["defects"][0]["ruined"] == [] and not (curate(jit).removed_by != "").any()
     jump = inject_clock_jump(rec, RNG(0), "pose", 10.0, 0.05)
-    np.testing.assert_allclose(jump.pose_t[rec.pose_t >= 10.0] - rec.pose_t[rec.pose_t >= 10.0], 0.05)
+    late = rec.pose_t >= 10.0
+    assert len(jump.pose_t) == len(rec.pose_t) - 5  # the samples of the last 50 ms are stamped past the end
+    np.testing.assert_allclose(jump.pose_t[late[:-5]] - rec.pose_t[late][:-5], 0.05)
+    assert jump.pose_t[-1] <= rec.pose_t[-1]
     gap = inject_stream_gap(clean_recording(20.0, frames_hw=(8, 8)), RNG(0), "video", 10.0, 0.5)
     assert len(gap.video_t) == len(rec.video_t) - 14 and len(gap.frames["ego"]) == len(gap.video_t)
     with pytest.raises(ValueError, match="stream: expected 'pose' or 'video'"):

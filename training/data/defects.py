@@ -146,39 +146,42 @@ def inject_jitter(rec: HumanRecording, rng: np.random.Generator, sigma_s: float,
     return _finish(d, kind="jitter", filter="pose_timestamp", span=_bounds(d), ruined=ruined, sigma_s=sigma_s)
 
 
+def _keep(d: dict, stream: str, keep: np.ndarray) -> None:
+    """Keep only the ``keep`` samples of one stream (every array of it, frames included)."""
+    key, keys, _ = _stream(stream, CurationConfig())
+    d[key] = d[key][keep]
+    for name in keys:
+        d[name] = {s: v[keep] for s, v in d[name].items()} if stream == "pose" else d[name][keep]
+    if stream == "video":
+        d["frames"] = {c: v[keep] for c, v in d["frames"].items()}
+
+
 def inject_clock_jump(rec: HumanRecording, rng: np.random.Generator, stream: str, at: float, jump_s: float,
                       config: CurationConfig = CurationConfig()) -> HumanRecording:
-    """The stream's clock jumps forward by ``jump_s`` at ``at``: later samples are stamped late, which leaves a
-    hole (what the paper's nearest-neighbour check sees; the samples after it stay misaligned by ``jump_s``, which
-    no timestamp check can see)."""
+    """The stream's clock jumps forward by ``jump_s`` at ``at``: later samples are stamped late (those stamped past
+    the recording's end are lost), which leaves a hole: what the paper's nearest-neighbour check sees. The samples
+    after it stay misaligned by ``jump_s``, which no timestamp check can see."""
     d = _copy(rec)
     key, _, tol = _stream(stream, config)
-    k = int(np.searchsorted(d[key], at))
-    if not 0 < k < len(d[key]):
-        raise ValueError(f"at: expected within the {stream} stream, got {at}")
-    d[key] = np.concatenate([d[key][:k], d[key][k:] + jump_s])
-    ruined = _holes(d[key], tol, [k])
-    beyond = d["pose_t"][-1] + config.max_pose_error_s + 2 * EPS  # the video now runs on after the pose ends
-    if stream == "video" and d["video_t"][-1] > beyond:
-        ruined.append((beyond, d["video_t"][-1]))
+    t = d[key]
+    k = int(np.searchsorted(t, at))
+    if not 0 < k < len(t) or t[k] + jump_s > t[-1]:
+        raise ValueError(f"at: expected a jump of {jump_s} s within the {stream} stream, got {at}")
+    shifted = np.concatenate([t[:k], t[k:] + jump_s])
+    d[key] = shifted
+    _keep(d, stream, shifted <= t[-1] + EPS)
     return _finish(d, kind=f"{stream}_clock_jump", filter=f"{stream}_timestamp", span=(d[key][k - 1], d[key][k]),
-                   ruined=ruined, jump_s=jump_s)
+                   ruined=_holes(d[key], tol, [k]), jump_s=jump_s)
 
 
 def inject_stream_gap(rec: HumanRecording, rng: np.random.Generator, stream: str, t0: float, dur: float,
                       config: CurationConfig = CurationConfig()) -> HumanRecording:
     """The stream loses its samples in (t0, t0 + dur) (a stall, dropped frames); the first and last stay."""
     d = _copy(rec)
-    key, keys, tol = _stream(stream, config)
-    t = d[key]
-    drop = (t > t0) & (t < t0 + dur)
+    key, _, tol = _stream(stream, config)
+    drop = (d[key] > t0) & (d[key] < t0 + dur)
     drop[[0, -1]] = False
-    keep = ~drop
-    d[key] = t[keep]
-    for name in keys:
-        d[name] = {s: v[keep] for s, v in d[name].items()} if stream == "pose" else d[name][keep]
-    if stream == "video":
-        d["frames"] = {c: v[keep] for c, v in d["frames"].items()}
+    _keep(d, stream, ~drop)
     k = int(np.searchsorted(d[key], t0 + dur))
     return _finish(d, kind=f"{stream}_gap", filter=f"{stream}_timestamp", span=(t0, t0 + dur),
                    ruined=_holes(d[key], tol, [k] if drop.any() else []))
@@ -283,7 +286,7 @@ def inject_defects(rec: HumanRecording, rng: np.random.Generator, rates: DefectR
         return None if hi - lo - 1.0 - dur <= 0 else rng.uniform(lo + 0.5, hi - 0.5 - dur)
 
     out = inject_jitter(rec, rng, r.jitter_sigma_s, config) if r.jitter_sigma_s > 0 else HumanRecording(**_copy(rec))
-    jumps = sorted(rng.uniform(lo + 0.5, hi - 0.5) for _ in events(r.clock_jumps_per_min))
+    jumps = sorted(rng.uniform(lo + 0.5, hi - 1.0) for _ in events(r.clock_jumps_per_min))
     for at in jumps:  # in time order, so a jump never moves the hole an earlier one left
         out = inject_clock_jump(out, rng, str(rng.choice(["pose", "video"])), at, rng.uniform(*r.clock_jump_s), config)
     for _ in events(r.gaps_per_min):
