@@ -2,6 +2,9 @@
 configuration value is refused with its field named."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -81,3 +84,11 @@ def test_report_dict_round_trip_is_plain_json():
     rep = curate(_defective(0, 30.0)).report
     raw = json.loads(json.dumps(rep.to_dict()))
     assert CurationReport.from_dict(raw) == rep
+
+
+def test_curation_imports_no_training_framework_or_transport():
+    code = ("import sys, training.data.curation, training.data.defects; "
+            "print(sorted(m for m in ('torch', 'zenoh', 'fastapi', 'mujoco') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120,
+                         cwd=Path(__file__).resolve().parents[2])
+    assert out.stdout.strip() == "[]"

@@ -86,7 +86,8 @@ class CurationReport:
                  "| filter | rule | frames removed | seconds removed | share |", "|---|---|---:|---:|---:|"]
         for name in FILTERS:
             n = self.removed.get(name, 0)
-            lines.append(f"| {name} | {self.rules.get(name, '')} | {n} | {self.seconds(n):.2f} | {100 * n / total:.1f} % |")
+            rule = self.rules.get(name, "")
+            lines.append(f"| {name} | {rule} | {n} | {self.seconds(n):.2f} | {100 * n / total:.1f} % |")
         lines.append(f"| kept | {self.segments} episodes | {self.kept_frames} | {self.seconds(self.kept_frames):.2f} "
                      f"| {100 * self.kept_frames / total:.1f} % |")
         lines.append(f"| total | | {self.timeline_frames} | {self.seconds(self.timeline_frames):.2f} | 100.0 % |")
