@@ -1,4 +1,4 @@
-"""HB, broad ego: primitive tasks (pick, place, push, stack) on a randomised cluttered table (``BroadTable``), done by
+"""HB, broad ego: primitive tasks (pick, place, push, stack, open) on a randomised cluttered table (``BroadTable``), done by
 the human avatar with its own hand motion (no robot plan: palm waypoints straight from the scene), seen from the
 moving ego camera from a drawn standing place, hand tracking as in HT, instructions from varied templates.
 
@@ -80,7 +80,18 @@ def stack(layout, o, others, rng):
     return _pick(o) + _put(base["xy"], top, carry=CARRY + 0.04), say.format(o=_name(o), b=_name(base))
 
 
-PRIMITIVES = {"pick": pick, "place": place, "push": push, "stack": stack}
+def open_lid(layout, o, others, rng):
+    """Grip the lidded box's handle with the left hand, slide the lid open along +y (falls back to pick)."""
+    if layout.chest is None:
+        return pick(layout, o, others, rng)
+    (x, y), z = layout.chest["xy"], layout.chest["handle_z"] + 0.004
+    say = rng.choice(["open the {c} box", "slide the lid of the {c} box open", "open the lid of the {c} box"])
+    return [(1.3, (x, y, z + HOVER), HAND_THUMB_IN), (0.8, (x, y, z), None), (0.6, None, HAND_POWER),
+            (1.4, (x, y + 0.14, z), None), (0.5, None, HAND_OPEN), (0.7, (x, y + 0.14, CARRY), None)], \
+        say.format(c=layout.chest["colour"])
+
+
+PRIMITIVES = {"pick": pick, "place": place, "push": push, "stack": stack, "open": open_lid}
 
 
 def _heading(side: str, xy) -> float:
@@ -95,9 +106,10 @@ def motion(layout: BroadTable, primitive: str, rng, dt: float = al.CONTROL_DT) -
     o = objs[int(rng.integers(len(objs)))]
     others = [b for b in objs if b is not o and b["shape"] != "sphere"]
     wps, say = PRIMITIVES[primitive](layout, o, others, rng)
-    side = "left" if o["xy"][1] > 0.0 else "right"
+    first = np.asarray(wps[0][1][:2])  # the acting hand: the one on the side of what it goes to first
+    side = "left" if first[1] > 0.0 else "right"
     rest = {s: ArmKinematics(s).fk(al.REST[ARM[s]]) for s in al.SIDES}
-    rot = palm_down(_heading(side, o["xy"]), GRASP_PITCH)
+    rot = palm_down(_heading(side, first), GRASP_PITCH)
     pos, r, hand = rest[side].translation.copy(), rest[side].rotation.copy(), np.zeros(6)
     wps = list(wps) + [(1.2, tuple(rest[side].translation), HAND_OPEN)]
     keys = [(pos, r, hand)]
@@ -136,6 +148,8 @@ def make_broad_recording(seed: int, hw=(96, 128), style: HumanStyle = HumanStyle
     rig = dataclasses.replace(Rig("ego", tracker_for("HB", seed)),
                               ego=EgoConfig(eye=tuple(eye.tolist()), target=tuple(target.tolist())))
     with HumanScene(layout, hw=hw, seed=seed, skin=skin, renderer=render) as scene:
+        if primitive == "open" and layout.chest is None:
+            primitive = "pick"  # no lidded box in this layout
         traj, say, side = motion(layout, primitive, rng)
         draw = StyleDraw.sample(style, traj.duration, seed)
         meta = {"task": f"broad_{primitive}", "primitive": primitive, "acting_side": side, "style": draw.as_meta(),
