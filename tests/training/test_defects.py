@@ -67,7 +67,9 @@ def test_timestamp_faults_change_the_clocks_as_stated():
     rec = clean_recording(20.0)
     jit = inject_jitter(rec, RNG(0), 0.002)
     assert 0 < np.abs(jit.pose_t - rec.pose_t).max() <= 0.004 + 1e-9 and np.all(np.diff(jit.pose_t) > 0)
-    assert jit.meta["defects"][0]["ruined"] == [] and not (curate(jit).removed_by != "").any()
+    assert [(d["kind"], d["ruined"]) for d in jit.meta["defects"]] == [("pose_jitter", []), ("video_jitter", [])]
+    assert 0 < np.abs(jit.video_t - rec.video_t).max() <= 0.004 + 1e-9
+    assert not (curate(jit).removed_by != "").any()
     jump = inject_clock_jump(rec, RNG(0), "pose", 10.0, 0.05)
     late = rec.pose_t >= 10.0
     assert len(jump.pose_t) == len(rec.pose_t) - 5  # the samples of the last 50 ms are stamped past the end

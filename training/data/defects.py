@@ -92,9 +92,13 @@ def _copy(rec: HumanRecording) -> dict:
     return d
 
 
-def _finish(d: dict, **record) -> HumanRecording:
+def _record(d: dict, **record) -> None:
     d["meta"]["defects"].append({k: ([[float(a), float(b)] for a, b in v] if k == "ruined" else
                                      [float(x) for x in v] if k == "span" else v) for k, v in record.items()})
+
+
+def _finish(d: dict, **record) -> HumanRecording:
+    _record(d, **record)
     return HumanRecording(**d)
 
 
@@ -131,19 +135,22 @@ def _stream(stream: str, config: CurationConfig) -> tuple[str, tuple[str, ...], 
 def inject_jitter(rec: HumanRecording, rng: np.random.Generator, sigma_s: float,
                   config: CurationConfig = CurationConfig()) -> HumanRecording:
     """Gaussian noise on every timestamp of both streams, clipped to 2 sigma and below half the sample spacing
-    (the order stays); ruins only the stamps of any hole it opens beyond the tolerances (none at a few ms)."""
-    d, ruined = _copy(rec), []
+    (the order stays); ruins only the stamps of any hole it opens beyond the tolerances (none at a few ms).
+    Records one defect per stream (``pose_jitter``, ``video_jitter``)."""
+    d = _copy(rec)
     for stream in ("pose", "video"):
         key, _, tol = _stream(stream, config)
         t = d[key]
-        if len(t) < 2:
-            continue
-        clip = min(2 * sigma_s, 0.45 * float(np.min(np.diff(t))))
-        new = t + np.clip(rng.normal(0.0, sigma_s, len(t)), -clip, clip)
-        opened = np.flatnonzero((np.diff(new) > 2 * tol) & (np.diff(t) <= 2 * tol)) + 1
-        ruined += _holes(new, tol, opened)
-        d[key] = new
-    return _finish(d, kind="jitter", filter="pose_timestamp", span=_bounds(d), ruined=ruined, sigma_s=sigma_s)
+        ruined = []
+        if len(t) >= 2:
+            clip = min(2 * sigma_s, 0.45 * float(np.min(np.diff(t))))
+            new = t + np.clip(rng.normal(0.0, sigma_s, len(t)), -clip, clip)
+            opened = np.flatnonzero((np.diff(new) > 2 * tol) & (np.diff(t) <= 2 * tol)) + 1
+            ruined = _holes(new, tol, opened)
+            d[key] = new
+        _record(d, kind=f"{stream}_jitter", filter=f"{stream}_timestamp", span=(t[0], t[-1]) if len(t) else (0, 0),
+                ruined=ruined, sigma_s=sigma_s)
+    return HumanRecording(**d)
 
 
 def _keep(d: dict, stream: str, keep: np.ndarray) -> None:
