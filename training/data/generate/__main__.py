@@ -18,6 +18,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 
+from shared.episodes import EpisodeStore  # noqa: E402
 from training.data.generate.hb import PRIMITIVES  # noqa: E402
 from training.data.generate.shards import Shard, run_local, run_shard  # noqa: E402
 from training.data.generate.sources import BROAD, DEFAULT_EPISODES, GenConfig, check_job  # noqa: E402
@@ -49,6 +50,8 @@ def parse(argv=None) -> argparse.Namespace:
                    + ", ".join(PRIMITIVES))
     p.add_argument("--no-defects", action="store_true", help="do not inject recording defects")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--discard-partials", action="store_true", help="first delete unfinished episode folders left "
+                   "by killed runs (only while no other generator writes into --out)")
     a = p.parse_args(argv)
     a.task = a.task or (BROAD if a.source == "HB" else "pick_place")
     try:
@@ -69,6 +72,7 @@ def main(argv=None) -> int:
     a = parse(argv)
     cfg = GenConfig(hw=a.hw, seed=a.seed, defects=not a.no_defects, primitives=a.primitives)
     common = (a.out, a.source, a.task, a.episodes)
+    discarded = EpisodeStore(a.out).discard_partials() if a.discard_partials else 0
     if a.engine == "ray":
         from training.data.generate.ray_engine import run_ray  # noqa: PLC0415 (optional engine, imports ray)
 
@@ -80,7 +84,8 @@ def main(argv=None) -> int:
         summary, ok = {"engine": "local", "workers": a.workers, "returncodes": codes}, all(c == 0 for c in codes)
     else:
         summary, ok = run_shard(*common, a.shard, cfg, progress=not a.no_progress), True
-    print(json.dumps({"source": a.source, "task": a.task, "episodes": a.episodes, "out": str(a.out), **summary}))
+    print(json.dumps({"source": a.source, "task": a.task, "episodes": a.episodes, "out": str(a.out),
+                      "discarded_partials": discarded, **summary}))
     return 0 if ok else 1
 
 
