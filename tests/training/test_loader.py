@@ -159,3 +159,21 @@ def test_workers_split_num_samples_and_stay_reproducible(catalog):
                       for i in range(len(b["step"])))
     first = steps()
     assert len(first) == 10 and first == steps()
+
+
+def test_camera_slots_let_ego_sources_fill_the_policy_cameras(tmp_path):
+    write_store(tmp_path / "hb", "HB", [5], cameras=("ego",), hw=(16, 16))
+    write_store(tmp_path / "r", "R", [5], cameras=("top", "wrist_left"), hw=(16, 16))
+    cat = EpisodeCatalog.open([tmp_path / "hb", tmp_path / "r"])
+    slots = {"top": ("top", "ego"), "wrist_left": ("wrist_left",)}
+    ego = load_window(cat, 0, 2, cameras=slots, blank_missing=True)
+    assert ego["image_mask"] == {"top": True, "wrist_left": False}
+    assert ego["images"]["top"].float().mean() > 0 and ego["images"]["wrist_left"].sum() == 0
+    robot = load_window(cat, 1, 2, cameras=slots, blank_missing=True)
+    assert robot["image_mask"] == {"top": True, "wrist_left": True}
+    batch = next(iter(DataLoader(MixedWindows(cat, {"HB": 1, "R": 1}, seed=0, num_samples=8, cameras=slots,
+                                              blank_missing=True), batch_size=8)))
+    assert batch["images"]["wrist_left"].shape == (8, 16, 16, 3)
+    assert batch["image_mask"]["wrist_left"].tolist() == [s == "R" for s in batch["source"]]
+    with pytest.raises(KeyError, match=r"cameras: \['wrist_left'\] not recorded"):
+        load_window(cat, 0, 0, cameras=slots)

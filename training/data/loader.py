@@ -70,18 +70,40 @@ def action_chunk(actions: np.ndarray, t: int, horizon: int = HORIZON) -> tuple[n
     return actions[np.minimum(idx, n - 1)].astype(np.float32), idx >= n
 
 
-def load_window(catalog: EpisodeCatalog, e: int, t: int, cameras: Sequence[str] | None = None,
-                horizon: int = HORIZON) -> dict:
-    """One training example: images {camera: uint8 (H, W, 3) tensor}, q (24,), actions (horizon, 24),
-    action_is_pad (horizon,), instruction, source, episode (its path), step."""
+Cameras = Sequence[str] | Mapping[str, Sequence[str]] | None
+
+
+def _camera_slots(cameras: Cameras, recorded: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    """Slot -> candidate recorded cameras (first recorded one wins): None = every recorded camera as itself; a
+    list of names = those; a mapping e.g. {"top": ("top", "ego"), "wrist_left": ("wrist_left",)} lets sources
+    with other cameras (the ego view of HB / HT) fill the policy's slots."""
+    if cameras is None:
+        return {c: (c,) for c in recorded}
+    if isinstance(cameras, Mapping):
+        return {slot: (c,) if isinstance(c, str) else tuple(c) for slot, c in cameras.items()}
+    return {c: (c,) for c in cameras}
+
+
+def load_window(catalog: EpisodeCatalog, e: int, t: int, cameras: Cameras = None, horizon: int = HORIZON,
+                blank_missing: bool = False) -> dict:
+    """One training example: images {slot: uint8 (H, W, 3) tensor}, image_mask {slot: bool} (False = no camera
+    of that slot recorded, image blank; only with ``blank_missing``, else a KeyError naming it), q (24,), actions
+    (horizon, 24), action_is_pad (horizon,), instruction, source, episode (its path), step."""
     ep = catalog.episode(e)
-    cams = ep.cameras if cameras is None else tuple(cameras)
-    missing = [c for c in cams if c not in ep.cameras]
-    if missing:
+    slots = _camera_slots(cameras, ep.cameras)
+    found = {slot: next((c for c in cands if c in ep.cameras), None) for slot, cands in slots.items()}
+    missing = [slot for slot, c in found.items() if c is None]
+    if missing and not blank_missing:
         raise KeyError(f"cameras: {missing} not recorded in {ep.path} (it has {list(ep.cameras)})")
+    images = {slot: torch.from_numpy(ep.frame(c, t)) for slot, c in found.items() if c is not None}
+    if missing:
+        if not images:
+            raise KeyError(f"cameras: none of {list(slots)} recorded in {ep.path} (it has {list(ep.cameras)})")
+        shape = next(iter(images.values())).shape
+        images |= {slot: torch.zeros(shape, dtype=torch.uint8) for slot in missing}
     chunk, pad = action_chunk(ep.action, t, horizon)
-    return {"images": {c: torch.from_numpy(ep.frame(c, t)) for c in cams},
-            "q": torch.from_numpy(ep.q[t].copy()), "actions": torch.from_numpy(chunk),
+    return {"images": {slot: images[slot] for slot in slots},
+            "image_mask": {slot: c is not None for slot, c in found.items()}, "q": torch.from_numpy(ep.q[t].copy()), "actions": torch.from_numpy(chunk),
             "action_is_pad": torch.from_numpy(pad), "instruction": ep.instruction[t],
             "source": ep.source, "episode": str(ep.path), "step": int(t)}
 
@@ -89,8 +111,9 @@ def load_window(catalog: EpisodeCatalog, e: int, t: int, cameras: Sequence[str] 
 class WindowDataset(Dataset):
     """Map-style: every step of every episode is one window (for evaluation passes and the exporter's checks)."""
 
-    def __init__(self, catalog: EpisodeCatalog, cameras: Sequence[str] | None = None, horizon: int = HORIZON):
-        self.catalog, self.cameras, self.horizon = catalog, cameras, horizon
+    def __init__(self, catalog: EpisodeCatalog, cameras: Cameras = None, horizon: int = HORIZON,
+                 blank_missing: bool = False):
+        self.catalog, self.cameras, self.horizon, self.blank_missing = catalog, cameras, horizon, blank_missing
         self._cum = np.cumsum([r.num_steps for r in catalog.episodes])
 
     def __len__(self) -> int:
@@ -100,19 +123,21 @@ class WindowDataset(Dataset):
         if not 0 <= i < len(self):
             raise IndexError(f"window {i} out of range [0, {len(self)})")
         e = int(np.searchsorted(self._cum, i, side="right"))
-        return load_window(self.catalog, e, i - (int(self._cum[e - 1]) if e else 0), self.cameras, self.horizon)
+        return load_window(self.catalog, e, i - (int(self._cum[e - 1]) if e else 0), self.cameras, self.horizon,
+                           self.blank_missing)
 
 
 class MixedWindows(IterableDataset):
     """Endless (or ``num_samples`` long) stream of windows drawn by the per-source weights."""
 
     def __init__(self, catalog: EpisodeCatalog, weights: Mapping[str, float], seed: int = 0,
-                 cameras: Sequence[str] | None = None, num_samples: int | None = None, horizon: int = HORIZON):
+                 cameras: Cameras = None, num_samples: int | None = None, horizon: int = HORIZON,
+                 blank_missing: bool = False):
         MixSampler(catalog, weights, seed)  # validates weights against the stores now, not in a worker
         if num_samples is not None and num_samples < 0:
             raise ValueError(f"num_samples: must be >= 0, got {num_samples}")
         self.catalog, self.weights, self.seed = catalog, check_weights(weights), int(seed)
-        self.cameras, self.num_samples, self.horizon = cameras, num_samples, horizon
+        self.cameras, self.num_samples, self.horizon, self.blank_missing = cameras, num_samples, horizon, blank_missing
 
     def __iter__(self):
         info = get_worker_info()
@@ -123,7 +148,7 @@ class MixedWindows(IterableDataset):
             n = 256 if left is None else min(256, left)
             _, eps, steps = sampler.draw(n)
             for e, t in zip(eps, steps):
-                yield load_window(self.catalog, int(e), int(t), self.cameras, self.horizon)
+                yield load_window(self.catalog, int(e), int(t), self.cameras, self.horizon, self.blank_missing)
             if left is not None:
                 left -= n
 
