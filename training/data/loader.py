@@ -8,6 +8,9 @@ repeated and ``action_is_pad`` marks those rows, as pi0 / LeRobot do) and the in
     sampler = MixSampler(catalog, get_mix("stage2_open_box"), seed=0)
     stats = mix_norm_stats(catalog, sampler.weights, seed=0)          # paper eq. (23), Appendix A
     loader = DataLoader(MixedWindows(catalog, sampler.weights, seed=0), batch_size=32)
+    # sources with other cameras fill the policy's slots: the ego view of HT as "top", blank wrists + image_mask
+    slots = {"top": ("top", "ego"), "wrist_left": ("wrist_left",), "wrist_right": ("wrist_right",)}
+    MixedWindows(catalog, sampler.weights, seed=0, cameras=slots, blank_missing=True)
 
 Drawing is two-stage: a source by its weight, then a frame uniformly among that source's frames (so every window
 start of a source is equally likely). Everything is drawn from ``numpy.random.Generator(PCG64(seed))``; the same
