@@ -12,7 +12,14 @@ Diversity"), in the paper's order:
    parts of >= 2 s become ``CuratedSegment`` s.
 
 Every filter works on timeline stamps (a stamp takes the flags of its nearest video frame / pose sample; the
-locomotion intervals and their margins are in seconds), so the report counts frames of one timeline.
+locomotion intervals and their margins are in seconds), so the report counts frames of one timeline; a stamp
+removed by several filters counts for the first in this order.
+
+Where the paper is not specific (see ``CurationConfig`` for the numbers we chose): the paper asks for *either* hand
+visible, the recording's ``hands_visible`` says whether both are, and that flag is what is tested; clips are found
+greedily (``curation_filters.visible_clips``) before locomotion and quality control cut into them, and the 5 s is
+not checked again afterwards (the paper's last length rule is the 2 s of an episode); a pose sample is valid when
+both hands are tracked.
 """
 
 from __future__ import annotations
