@@ -93,9 +93,8 @@ def segments_of(recording: HumanRecording, config=None) -> tuple[list[CuratedSeg
     """Curated segments and the curation report (as a dict), or the whole recording when curation is absent."""
     if curate is None:
         return [whole_segment(recording)], None
-    result = curate(recording, config) if config is not None else curate(recording)
-    report = result.report
-    return list(result.segments), (report.__dict__ if hasattr(report, "__dict__") else dict(report))
+    result = curate(recording, config)
+    return list(result.segments), dataclasses.asdict(result.report)
 
 
 def _signals_table(recording: HumanRecording, seg: CuratedSegment) -> pa.Table:
@@ -124,7 +123,7 @@ def write_episodes(store: EpisodeStore, recording: HumanRecording, segments: lis
     for i, seg in enumerate(segments):
         if i in skip:
             continue
-        ks = np.clip(np.round((np.asarray(seg.t) - tl[0]) * HZ).astype(int), 0, len(tl) - 1)
+        ks = nearest(tl, np.asarray(seg.t))[0]
         with store.begin_episode(source=recording.source, instruction=recording.instruction, task=recording.task,
                                  segment=i, segments_total=len(segments), q_source="previous_action",
                                  signals=SIGNALS_FILE, recording=rec_meta, **meta) as w:
