@@ -5,6 +5,7 @@ import pytest
 
 from tests.training.test_curation_helpers import check_exact, clean_recording, replace
 from training.data.curation import CurationConfig, curate
+from training.data.curation_filters import runs, visible_clips
 from training.data.defects import (inject_blur, inject_clock_jump, inject_dropout, inject_out_of_view,
                                    inject_stream_gap, inject_walking)
 
@@ -149,3 +150,16 @@ def test_valid_ratio_below_one_half_discards_the_recording(hidden, rejected):
     assert res.valid_ratio == pytest.approx((1200 - hidden) / 1200)
     assert res.report.rejected == int(rejected) and (len(res.segments) == 0) == rejected
     assert res.report.removed["valid_ratio"] == (1200 - hidden if rejected else 0)
+
+
+def test_visible_clips_hold_the_ratio_and_length_on_random_patterns():
+    rng = RNG(11)
+    t = np.arange(900) / 30.0
+    for _ in range(30):
+        vis = np.repeat(rng.random(90) < rng.uniform(0.6, 1.0), 10)  # 1/3-s blocks
+        keep = visible_clips(t, vis, 5.0, 0.9)
+        for a, b in runs(keep):  # adjacent clips join a run; each run still holds both rules
+            assert vis[a] and vis[b - 1] and t[b - 1] - t[a] >= 5.0 - 1e-9 and vis[a:b].mean() >= 0.9 - 1e-12
+        for a, b in runs(vis):  # a visible stretch of >= 5 s is always kept whole
+            if t[b - 1] - t[a] >= 5.0:
+                assert keep[a:b].all()
