@@ -1,6 +1,6 @@
 """Sharded generation into one store: concurrent shard processes (and Ray tasks on a local two-worker cluster) write
 every job's episodes exactly once; a generator killed with SIGKILL leaves its committed episodes intact, and
-running it again finishes the rest without redoing any."""
+running it again finishes the rest without redoing any; a job is the same wherever it runs (seeded end to end)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,13 @@ from collections import Counter
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from shared.episodes import EpisodeStore  # noqa: E402
 from tests.conftest import eventually, spawn  # noqa: E402
 from training.data.generate.shards import EMPTY_DIR, Shard, pending, run_local, run_shard, shard_argv  # noqa: E402
-from training.data.generate.sources import GenConfig  # noqa: E402
+from training.data.generate.sources import GenConfig, run_job  # noqa: E402
 
 TINY = GenConfig(hw=(24, 32), defects=False, primitives=("push",))  # the shortest primitive, tiny images
 
@@ -81,3 +82,15 @@ def test_ray_tasks_on_a_local_two_worker_cluster(tmp_path):
     results = run_ray(tmp_path, "HB", "broad", 2, shards=2, cfg=TINY, num_cpus=2)
     assert [r["returncode"] for r in results] == [0, 0], [r["stderr_tail"] for r in results]
     assert_exactly_once(tmp_path, 2)
+
+
+def test_a_job_makes_the_same_episodes_wherever_it_runs(tmp_path):
+    """Seeded end to end (scene, person, tracker, defects, curation, retargeting, JPEG): a redone job is the same."""
+    runs = []
+    for k in range(2):
+        store = EpisodeStore(tmp_path / str(k))
+        run_job(store, "HB", "broad", 1, TINY)
+        runs.append([(ep.action, ep.frames("ego"), ep.instruction[0]) for ep in store])
+    assert runs[0] and len(runs[0]) == len(runs[1])
+    for a, b in zip(*runs):
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
