@@ -113,3 +113,15 @@ def clip(a: np.ndarray) -> np.ndarray:
 def within_limits(a: np.ndarray, tol: float = 1e-9) -> bool:
     a = np.asarray(a)
     return bool(np.all(a >= LOWER - tol) and np.all(a <= UPPER + tol))
+
+
+def normalize_actions(a, mean, std):
+    """Paper eq. (23), Appendix A: Â = (A − μ) ⊘ σ, per channel (element-wise; numpy arrays or torch tensors that
+    broadcast over the last axis). The policy normalises its state input q the same way; the action-distribution
+    metrics standardise with statistics pooled over the sources they compare."""
+    return (a - mean) / std
+
+
+def denormalize_actions(a_hat, mean, std):
+    """The inverse of paper eq. (23), Appendix A: A = Â ⊙ σ + μ (policy outputs back to robot units)."""
+    return a_hat * std + mean

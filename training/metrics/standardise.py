@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.action_layout import normalize_actions
+
 
 def as_actions(name: str, a, dim: int | None = None) -> np.ndarray:
     """``a`` as a finite float64 (N, D) array; bad input raises ``ValueError`` naming ``name``."""
@@ -55,7 +57,7 @@ def pooled_stats(*sources) -> PooledStats:
 def normalise_actions(actions, stats: PooledStats) -> np.ndarray:
     """Â_t = (A_t − μ) ⊘ σ: element-wise standardisation with pooled statistics — paper eq. (23), Appendix A."""
     a = as_actions("actions", actions, stats.mu.shape[0])
-    return (a - stats.mu) / stats.sigma
+    return normalize_actions(a, stats.mu, stats.sigma)
 
 
 def pooled_standardise(*sources) -> tuple[list[np.ndarray], PooledStats]:

@@ -1,6 +1,6 @@
 """Action normalisation (paper eq. (23), Appendix A) and its statistics for the joint state q and the actions
 (stored in the model as buffers, so in every checkpoint). The model sees (x - mean) / std and returns actions in
-robot units."""
+robot units. The equation itself is ``shared.action_layout.normalize_actions`` (re-exported here)."""
 
 from __future__ import annotations
 
@@ -8,20 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.action_layout import ACTION_DIM, LOWER, UPPER
+from shared.action_layout import ACTION_DIM, LOWER, UPPER, denormalize_actions, normalize_actions
+
+__all__ = ["NormStats", "denormalize_actions", "normalize_actions"]
 
 MIN_STD = 1e-2  # a channel that never moves in the data is not blown up by 1/std
-
-
-def normalize_actions(a, mean, std):
-    """Paper eq. (23), Appendix A: A_hat = (A - mu) / sigma, per channel (element-wise; numpy arrays or tensors
-    that broadcast over the last axis). The policy normalises its state input q the same way."""
-    return (a - mean) / std
-
-
-def denormalize_actions(a_hat, mean, std):
-    """The inverse of paper eq. (23), Appendix A: A = A_hat * sigma + mu (policy outputs back to robot units)."""
-    return a_hat * std + mean
 
 
 @dataclass(frozen=True)
