@@ -1,5 +1,5 @@
-"""HB, broad ego: primitive tasks (pick, place, push, stack, open) on a randomised cluttered table (``BroadTable``), done by
-the human avatar with its own hand motion (no robot plan: palm waypoints straight from the scene), seen from the
+"""HB, broad ego: primitive tasks (pick, place, push, stack, open) on a randomised cluttered table (``BroadTable``),
+done by the human avatar with its own hand motion (no robot plan: palm waypoints straight from the scene), seen from the
 moving ego camera from a drawn standing place, hand tracking as in HT, instructions from varied templates.
 
 Extend by adding a primitive to ``PRIMITIVES``: a function (scene layout, chosen object, rng) -> (waypoints,
