@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import json
 import sys
 import time
@@ -102,9 +103,11 @@ def run(root: Path, arm: str, iterations: int | None = None, eval_every: int = 5
 
 
 def settings_text(arm: str) -> str:
-    base, changes = ARMS[arm]
-    shown = {k: v for k, v in changes.items() if k not in SMALL}
-    return base + (" + " + ", ".join(f"{k}={v}" for k, v in shown.items()) if shown else "")
+    """What an arm changes against the old ``sim-small`` recipe (schedule fields left out)."""
+    ref, cfg = dataclasses.asdict(get_config("sim-small")), dataclasses.asdict(arm_config(arm))
+    skip = {"iterations", "log_every", "eval_every", "checkpoint_every"}
+    diff = [f"{k}={cfg[k]}" for k in cfg if k not in skip and cfg[k] != ref[k]]
+    return ", ".join(diff) if diff else "sim-small as registered"
 
 
 def report(root: Path, arms: list[str], md: Path, png: Path) -> str:

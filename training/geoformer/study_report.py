@@ -59,7 +59,7 @@ def _panel(curves: dict[str, list[dict]], key: str, size: tuple[int, int], y_ran
     for k, (label, v) in enumerate(sorted(hlines.items(), key=lambda kv: kv[1])):
         cv2.line(img, (left, py(v)), (w - right, py(v)), (160, 160, 160), 1, cv2.LINE_AA)
         (tw, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.35, 1)
-        cv2.putText(img, label, (w - right - tw - 4, py(v) + (12 if k % 2 == 0 else -3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (110, 110, 110), 1,
+        cv2.putText(img, label, (w - right - tw - 4, py(v) + (-3 if k % 2 == 0 else 12)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (110, 110, 110), 1,
                     cv2.LINE_AA)
     for i, (arm, curve) in enumerate(curves.items()):
         pts = np.array([(px(r["step"]), py(min(max(r[key], y0), y1))) for r in curve if key in r], np.int32)
