@@ -70,10 +70,11 @@ class _Tagged:
     """An EpisodeStore whose new episodes carry extra metadata (the job), for ``run_expert_episode``."""
 
     def __init__(self, store: EpisodeStore, **meta):
-        self.store, self.meta = store, meta
+        self.store, self.meta, self.writers = store, meta, []
 
     def begin_episode(self, **kw):
-        return self.store.begin_episode(**kw, **self.meta)
+        self.writers.append(self.store.begin_episode(**kw, **self.meta))
+        return self.writers[-1]
 
 
 def run_job(store: EpisodeStore, source: str, task: str, index: int, cfg: GenConfig = GenConfig(),
@@ -83,10 +84,9 @@ def run_job(store: EpisodeStore, source: str, task: str, index: int, cfg: GenCon
     seed = job_seed(source, index, cfg.seed)
     job = {"source": source, "task": task, "index": int(index), "seed": seed}
     if source == "R":
-        before = set(store.episode_indices())
-        sim = SimConfig(task=task, image_hw=tuple(cfg.hw))
-        run_expert_episode(sim, seed, store=_Tagged(store, job=job, segment=0, segments_total=1))
-        return [store.episodes_dir / f"episode_{i:06d}" for i in sorted(set(store.episode_indices()) - before)]
+        tagged = _Tagged(store, job=job, segment=0, segments_total=1)
+        run_expert_episode(SimConfig(task=task, image_hw=tuple(cfg.hw)), seed, store=tagged)
+        return [w.committed_path for w in tagged.writers if w.committed_path is not None]
     rec = human_recording(source, task, seed, cfg)
     defects = None
     if cfg.defects and inject_defects is not None:
