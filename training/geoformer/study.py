@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 
 from training.geoformer.aligner import Aligner
+from training.geoformer import checkpoint as ckpt
 from training.geoformer.checkpoint import load_model, save_model
 from training.geoformer.config import GeoFormerConfig, get_config
 from training.geoformer.data import (get_batch, read_pairs, read_pools, save_pairs, save_pools, sim_pairs,
@@ -44,6 +45,7 @@ ARMS: dict[str, tuple[str, dict]] = {
     "ttur": ("sim-small", dict(gate_on="current", adv_scale="none", lr_predictor=1e-5, lr_critic=1e-4)),
     "rms": ("sim-small", dict(gate_on="current", adv_scale="rms")),
     "default": ("default", {}),
+    "default-seed1": ("default", dict(seed=1)),
 }
 
 
@@ -76,27 +78,34 @@ def ground_truth_metrics(model, pairs: list[dict]) -> dict[str, float]:
     return {k: sum(r[k] for r in rows) / len(rows) for k in rows[0]}
 
 
-def run(root: Path, arm: str, iterations: int | None = None, eval_every: int = 50) -> dict:
+def run(root: Path, arm: str, iterations: int | None = None, eval_every: int = 50, resume: bool = False) -> dict:
+    """One arm from scratch, or (``resume``) on from the training state its last run ended with."""
     torch.set_num_threads(1)
+    out = root / arm
     cfg = arm_config(arm, iterations).replace(eval_every=eval_every, checkpoint_every=10 ** 9)
+    if resume:
+        cfg = ckpt.load_training(out / "train_state.safetensors")["cfg"]
     pools, heldout = read_pools(root / "train_pools.safetensors"), read_pools(root / "heldout_pools.safetensors")
     pairs = read_pairs(root / "eval_pairs.safetensors")
-    out = root / arm
-    (out / "log.jsonl").unlink(missing_ok=True)
+    if not resume:
+        (out / "log.jsonl").unlink(missing_ok=True)
     trainer = Trainer(cfg, pools, "cpu")
+    if resume:
+        trainer.load(out / "train_state.safetensors")
     heldout_batch = get_batch(heldout, 32, torch.Generator().manual_seed(12345), trainer.device)
     curve = out / "curve.jsonl"
     curve.parent.mkdir(parents=True, exist_ok=True)
-    with open(curve, "w") as f:
+    with open(curve, "a" if resume else "w") as f:
         def on_eval(step: int, signals: dict) -> None:
             row = {"step": step, **signals, **ground_truth_metrics(trainer.inference_model, pairs)}
             if trainer.ema is not None:  # the trained weights themselves, beside their average
                 row |= {f"raw_{k}": v for k, v in ground_truth_metrics(trainer.model, pairs).items()}
             f.write(json.dumps(row) + "\n")
             f.flush()
-        on_eval(0, trainer.evaluate(*heldout_batch))
+        if not resume:
+            on_eval(0, trainer.evaluate(*heldout_batch))
         t0 = time.perf_counter()
-        result = train(trainer, cfg.iterations, out, heldout_batch, on_eval=on_eval)
+        result = train(trainer, iterations or cfg.iterations, out, heldout_batch, on_eval=on_eval)
     result["seconds"] = time.perf_counter() - t0
     (out / "config.json").write_text(cfg.to_json())
     return result
@@ -161,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arm", default="default", help=f"one of {sorted(ARMS)}")
     ap.add_argument("--arms", default=",".join(ARMS))
     ap.add_argument("--iterations", type=int)
+    ap.add_argument("--resume", action="store_true", help="run: continue the arm's last run to --iterations")
     ap.add_argument("--eval-every", type=int, default=50)
     ap.add_argument("--md", default="docs/geoformer_study.md")
     ap.add_argument("--png", default="docs/img/geoformer_study.png")
@@ -169,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "prepare":
         prepare(root)
     elif args.command == "run":
-        print(json.dumps(run(root, args.arm, args.iterations, args.eval_every)))
+        print(json.dumps(run(root, args.arm, args.iterations, args.eval_every, args.resume)))
     elif args.command == "ship":
         command = ("python -m training.geoformer.train --sim 64 --config default --threads 1 --out runs/geo-default"
                    " && python -m training.geoformer.study ship --checkpoint "
