@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import uuid
 from pathlib import Path
 
 from shared.kit.types import ID_RE
@@ -36,7 +37,7 @@ def fsync_path(path: Path) -> None:
 
 def write_bytes_durable(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file, fsync, rename: readers see all or nothing."""
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:12]}.tmp")  # unique: two writers never share one
     with open(tmp, "wb") as f:
         f.write(data)
         f.flush()

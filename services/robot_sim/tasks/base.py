@@ -22,6 +22,7 @@ class Task(ABC):
 
     name: str = ""
     instruction: str = ""
+    object_categories: tuple[str, ...] = ()  # the kinds of object in the scene (the dataset table counts them)
     subtasks: tuple[Subtask, ...] = ()
     max_steps: int = 900  # default episode budget at 30 Hz
 

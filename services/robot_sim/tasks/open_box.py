@@ -37,6 +37,7 @@ BOX_RGBA, LID_RGBA = (0.72, 0.55, 0.35, 1.0), (0.78, 0.62, 0.40, 1.0)
 class OpenBox(Task):
     name = "open_box"
     instruction = "slide the box lid open with the left hand, take the toy out with the right hand and put it on the green pad"
+    object_categories = ("box", "lid", "toy", "pad")
     subtasks = (Subtask("open_lid", 4), Subtask("take_out", 3), Subtask("place", 3))
     max_steps = 900
 

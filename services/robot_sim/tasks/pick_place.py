@@ -19,6 +19,7 @@ PLACE_TOL_M = 0.045
 class PickPlace(Task):
     name = "pick_place"
     instruction = "pick up the red block with the right hand and put it on the green pad"
+    object_categories = ("block", "pad")
     subtasks = (Subtask("grasp_lift", 5), Subtask("place", 5))
     max_steps = 330
 

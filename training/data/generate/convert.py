@@ -100,7 +100,9 @@ def segments_of(recording: HumanRecording, config=None) -> tuple[list[CuratedSeg
 def _signals_table(recording: HumanRecording, seg: CuratedSegment) -> pa.Table:
     p, v = np.asarray(seg.pose_idx), np.asarray(seg.video_idx)
     cols = {"step": pa.array(np.arange(len(p)), pa.int32()), "t": pa.array(np.asarray(seg.t, float)),
-            "pose_t": pa.array(recording.pose_t[p]), "video_t": pa.array(recording.video_t[v])}
+            "pose_t": pa.array(recording.pose_t[p]), "video_t": pa.array(recording.video_t[v]),
+            "head_pos": pa.array(recording.head_pos[v].tolist(), pa.list_(pa.float64(), 3)),
+            "head_quat": pa.array(recording.head_quat[v].tolist(), pa.list_(pa.float64(), 4))}
     for s in al.SIDES:
         cols[f"{s}_wrist_pos"] = pa.array(recording.wrist_pos[s][p].tolist(), pa.list_(pa.float64(), 3))
         cols[f"{s}_wrist_quat"] = pa.array(recording.wrist_quat[s][p].tolist(), pa.list_(pa.float64(), 4))

@@ -77,4 +77,5 @@ def make_task_recording(source: str, task: str, seed: int, hw=(96, 128), style: 
     t = make_task(task)
     with HumanScene(t, hw=hw, seed=plan["scene_seed"], skin=skin, renderer=render) as scene:
         return record(scene, styled(traj, draw, style), rig, source=source, instruction=t.instruction, seed=seed,
-                      render=render, meta={"task": task, **plan, "style": draw.as_meta(), "skin": list(skin)})
+                      render=render, meta={"task": task, **plan, "style": draw.as_meta(), "skin": list(skin),
+                            "object_categories": list(t.object_categories)})

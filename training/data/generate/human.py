@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from services.robot_sim.avatar import HumanScene
@@ -22,6 +21,7 @@ from services.robot_sim.model.layout import EGO_FOVY_DEG
 from services.teleop.expert_replay import ExpertTrajectory
 from services.teleop.synthetic import SyntheticConfig
 from shared import action_layout as al
+from training.data.curation_filters import laplacian_sharpness
 from training.data.generate.follow import KinematicGrasp
 from training.data.generate.style import pose_stream
 from training.data.recording import HumanRecording
@@ -48,11 +48,6 @@ def visible(points, cam_pos, cam_rot, fovy_deg: float, aspect: float, margin: fl
     ty = np.tan(np.radians(fovy_deg) / 2) * (1 - margin)
     return bool(np.all(depth > 0.05) and np.all(np.abs(pc[:, 1]) < ty * depth)
                 and np.all(np.abs(pc[:, 0]) < ty * aspect * depth))
-
-
-def sharpness(rgb: np.ndarray) -> float:
-    """Variance of the Laplacian of the grey image (low = blurred)."""
-    return float(cv2.Laplacian(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), cv2.CV_64F).var())
 
 
 def record(scene: HumanScene, motion: ExpertTrajectory, rig: Rig, *, source: str, instruction: str, seed: int,
@@ -85,7 +80,7 @@ def record(scene: HumanScene, motion: ExpertTrajectory, rig: Rig, *, source: str
             imgs = scene.render(cams)
             for c, img in imgs.items():
                 frames.setdefault(c, []).append(img)
-            sharp.append(sharpness(imgs[main]))
+            sharp.append(laplacian_sharpness(imgs[main]))
         else:
             sharp.append(0.0)
     stream = pose_stream(motion, rig.tracker, seed)

@@ -19,6 +19,7 @@ import numpy as np
 
 from services.robot_sim.config import SimConfig
 from services.robot_sim.expert import run_expert_episode
+from services.robot_sim.tasks import make_task
 from shared.episodes import EpisodeStore
 from training.data.generate import convert
 from training.data.generate.hb import PRIMITIVES, make_broad_recording
@@ -84,7 +85,8 @@ def run_job(store: EpisodeStore, source: str, task: str, index: int, cfg: GenCon
     seed = job_seed(source, index, cfg.seed)
     job = {"source": source, "task": task, "index": int(index), "seed": seed}
     if source == "R":
-        tagged = _Tagged(store, job=job, segment=0, segments_total=1)
+        tagged = _Tagged(store, job=job, segment=0, segments_total=1,
+                         object_categories=list(make_task(task).object_categories))
         run_expert_episode(SimConfig(task=task, image_hw=tuple(cfg.hw)), seed, store=tagged)
         return [w.committed_path for w in tagged.writers if w.committed_path is not None]
     rec = human_recording(source, task, seed, cfg)
