@@ -23,7 +23,7 @@ DEFAULT = REPO / "models" / "geoformer-default.safetensors"
 def test_default_model_file_is_small_and_loads_as_the_default_config():
     assert DEFAULT.stat().st_size <= 20 * 1024 * 1024
     model, meta, refs = ckpt.load_model(DEFAULT)
-    assert model.cfg == get_config("default").replace(iterations=model.cfg.iterations)
+    assert model.cfg == get_config("default").replace(seed=model.cfg.seed)  # the recipe; the run's seed
     assert all(p.dtype == torch.float32 for p in model.parameters())
     assert set(refs) == {"open_box", "pick_place"}
     for key in ("data", "iterations", "heldout_psnr", "heldout_ssim", "command", "selection", "quality"):
@@ -63,3 +63,19 @@ def test_ship_stores_float16_weights_and_measured_meta(tmp_path: Path):
     for a, b in zip(model.parameters(), loaded.parameters()):
         assert torch.allclose(a, b, atol=1e-3, rtol=1e-3)
     assert meta["heldout_psnr"] == round(meta["quality"]["geoformer"]["psnr"], 4)
+
+
+def test_ship_picks_the_candidate_with_the_best_unpaired_agreement(tmp_path: Path):
+    cfg = get_config("tiny")
+    paths = []
+    for seed, agree in ((0, 11.0), (1, 12.5), (2, 9.0)):
+        torch.manual_seed(seed)
+        paths.append(tmp_path / f"seed{seed}.safetensors")
+        ckpt.save_model(paths[-1], GeoFormer(cfg), {"step": 10 + seed, "selection": {"eval_agree": agree}})
+    save_pairs(tmp_path / "pairs.safetensors", synthetic_pairs(1, 48, 64, seed=3))
+    meta = ship(paths, tmp_path / "m.safetensors", tmp_path / "pairs.safetensors", "cmd")
+    assert meta["step"] == 11 and [c["eval_agree"] for c in meta["candidates"]] == [11.0, 12.5, 9.0]
+    torch.manual_seed(1)
+    expected = GeoFormer(cfg)
+    for a, b in zip(expected.parameters(), ckpt.load_model(tmp_path / "m.safetensors")[0].parameters()):
+        assert torch.allclose(a, b, atol=1e-3, rtol=1e-3)

@@ -49,6 +49,13 @@ ARMS: dict[str, tuple[str, dict]] = {
 }
 
 
+SHIP_COMMAND = (
+    "python -m training.geoformer.train --sim 64 --config default --threads 1 --out runs/geo-default"
+    " && python -m training.geoformer.train --sim 64 --config default --seed 1 --threads 1 --out runs/geo-default-seed1"
+    " && python -m training.geoformer.study ship --checkpoint runs/geo-default/geoformer-best.safetensors"
+    " runs/geo-default-seed1/geoformer-best.safetensors --out models/geoformer-default.safetensors")
+
+
 def arm_config(arm: str, iterations: int | None = None) -> GeoFormerConfig:
     try:
         base, changes = ARMS[arm]
@@ -141,9 +148,21 @@ def report(root: Path, arms: list[str], md: Path, png: Path) -> str:
     return table
 
 
-def ship(checkpoint: Path, out: Path, pairs_path: Path, command: str) -> dict:
-    """The shipped model: the selected checkpoint's weights in float16 (half the file), its meta plus the held-out
-    quality measured here on the ground-truth pairs with the weights as stored, and the reproducing command."""
+def pick_candidate(checkpoints: list[Path]) -> tuple[Path, list[dict]]:
+    """Of several runs' selected checkpoints (e.g. seeds), the one with the best unpaired selection score (held-out
+    agreement, ``train.selection_score``); ground truth is not read. -> (path, every candidate's signals)."""
+    rows = [{"checkpoint": str(c), "step": m.get("step"), **m.get("selection", {})}
+            for c, m in ((c, load_model(c)[1]) for c in checkpoints)]
+    best = max(range(len(rows)), key=lambda i: rows[i].get("eval_agree", float("-inf")))
+    return checkpoints[best], rows
+
+
+def ship(checkpoints: list[Path] | Path, out: Path, pairs_path: Path, command: str) -> dict:
+    """The shipped model: the candidate picked by ``pick_candidate``, its weights in float16 (half the file), its
+    meta plus the held-out quality measured here on the ground-truth pairs with the weights as stored (after the
+    pick), the candidates and the reproducing command."""
+    checkpoints = [checkpoints] if isinstance(checkpoints, Path) else list(checkpoints)
+    checkpoint, candidates = pick_candidate(checkpoints)
     model, meta, refs = load_model(checkpoint)
     if not pairs_path.exists():
         save_pairs(pairs_path, sim_pairs(32, 240, 320, seed=7))
@@ -157,6 +176,8 @@ def ship(checkpoint: Path, out: Path, pairs_path: Path, command: str) -> dict:
     meta = meta | {"name": out.stem, "iterations": meta.get("step"),
                    "heldout_psnr": round(table["geoformer"]["psnr"], 4),
                    "heldout_ssim": round(table["geoformer"]["ssim"], 4), "quality": quality, "command": command}
+    if len(candidates) > 1:
+        meta["candidates"] = candidates
     save_model(out, model, meta, refs, dtype=torch.float16)
     return meta
 
@@ -164,7 +185,8 @@ def ship(checkpoint: Path, out: Path, pairs_path: Path, command: str) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=("prepare", "run", "report", "ship"))
-    ap.add_argument("--checkpoint", help="ship: the selected model checkpoint (geoformer-best.safetensors)")
+    ap.add_argument("--checkpoint", nargs="+", help="ship: runs' selected checkpoints (geoformer-best.safetensors);"
+                                                      " the best by unpaired held-out agreement is shipped")
     ap.add_argument("--out", default="models/geoformer-default.safetensors", help="ship: where to write")
     ap.add_argument("--dir", default="runs/study")
     ap.add_argument("--arm", default="default", help=f"one of {sorted(ARMS)}")
@@ -181,10 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "run":
         print(json.dumps(run(root, args.arm, args.iterations, args.eval_every, args.resume)))
     elif args.command == "ship":
-        command = ("python -m training.geoformer.train --sim 64 --config default --threads 1 --out runs/geo-default"
-                   " && python -m training.geoformer.study ship --checkpoint "
-                   "runs/geo-default/geoformer-best.safetensors --out models/geoformer-default.safetensors")
-        print(json.dumps(ship(Path(args.checkpoint), Path(args.out), root / "eval_pairs.safetensors", command)))
+        print(json.dumps(ship([Path(c) for c in args.checkpoint], Path(args.out), root / "eval_pairs.safetensors",
+                              SHIP_COMMAND)))
     else:
         print(report(root, args.arms.split(","), Path(args.md), Path(args.png)))
     return 0

@@ -237,15 +237,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", help="training checkpoint to continue from")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--threads", type=int, help="torch intra-op threads (1: bit-reproducible CPU runs)")
+    ap.add_argument("--seed", type=int, help="the trainer's seed (initialisation, sampling; default: the config's)")
+    ap.add_argument("--data-seed", type=int, default=0, help="scene seed of --sim / --synthetic pools (held-out: +2)")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     cfg = get_config(args.config)
+    cfg = cfg if args.seed is None else cfg.replace(seed=args.seed)
+    ds = args.data_seed
     if args.synthetic:
-        pools, heldout = synthetic_pools(cfg, seed=cfg.seed), synthetic_pools(cfg, frames=8, seed=cfg.seed + 2)
+        pools, heldout = synthetic_pools(cfg, seed=ds), synthetic_pools(cfg, frames=8, seed=ds + 2)
         data = "synthetic planar task pools"
     elif args.sim:
-        pools, heldout = sim_pools(cfg, frames=args.sim, seed=cfg.seed), sim_pools(cfg, frames=args.heldout, seed=cfg.seed + 2)
+        pools, heldout = sim_pools(cfg, frames=args.sim, seed=ds), sim_pools(cfg, frames=args.heldout, seed=ds + 2)
         data = (f"MuJoCo sim, tasks {sorted(pools)}: {args.sim} ego (moving head camera, scene seeds 0..) and "
                 f"{args.sim} robot top-camera frames (other states) per task, unpaired; {args.heldout} held-out")
     else:
