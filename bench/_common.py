@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import socket
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def scene(seed: int | np.random.Generator) -> np.ndarray:
@@ -28,3 +33,15 @@ def free_port() -> int:
 def pct(xs, q) -> float:
     """The q-th percentile of durations in seconds, in milliseconds."""
     return float(np.percentile(np.asarray(xs) * 1e3, q))
+
+
+def start_router() -> tuple[subprocess.Popen, str]:
+    """The embedded zenoh router as a process (``python -m shared.bus``) on a free loopback port, once it says
+    READY; returns (process, endpoint). Terminate it when done."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", endpoint], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=REPO)
+    if "READY" not in proc.stdout.readline():
+        proc.kill()
+        raise SystemExit("the zenoh router did not start")
+    return proc, endpoint

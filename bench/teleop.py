@@ -25,8 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import socket
-import subprocess
 import sys
 import threading
 import time
@@ -38,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout, wh
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
+from _common import start_router  # noqa: E402
 from services.teleop.packet import packet_from_message  # noqa: E402
 from services.teleop.poses import SideInput, side_inputs  # noqa: E402
 from services.teleop.retarget import Retargeter  # noqa: E402
@@ -76,19 +75,6 @@ def message(sample: dict[str, SideInput], seq: int) -> OperatorInput:
     hands = {side: HandInput(pos=v.position, quat_wxyz=np.asarray(pin.Quaternion(v.rotation).coeffs())[[3, 0, 1, 2]],
                              fingers=np.asarray(v.fingers, np.float32)) for side, v in sample.items()}
     return OperatorInput.create(seq=seq, operator_id="bench", **hands)
-
-
-def start_router() -> tuple[subprocess.Popen, str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
-    proc = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", endpoint], stdout=subprocess.PIPE,
-                            text=True, cwd=Path(__file__).resolve().parents[1])
-    if "READY" not in proc.stdout.readline():
-        proc.kill()
-        raise SystemExit("router did not start")
-    return proc, endpoint
 
 
 def zenoh_latency(samples: list[dict[str, SideInput]], q0: np.ndarray, seconds: float) -> dict[str, list[float]]:

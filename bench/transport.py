@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import free_port, pct, scene
+from _common import free_port, pct, scene, start_router
 from shared import codec
 from shared.bus import BusSettings, Publisher, Subscriber, open_session
 from shared.images import decode_pixels, encode_pixels
@@ -46,11 +46,9 @@ def measure(payload: bytes, obs0: Observation, topology: str, n: int, batch: int
     port = free_port()
     router = None
     if topology == "router":  # the deployment default: both ends are clients of the embedded router process
-        router = subprocess.Popen([sys.executable, "-m", "shared.bus", "--listen", f"tcp/127.0.0.1:{port}"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        assert "READY" in router.stdout.readline()
-        settings = BusSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
-        echo_args = ["client", f"tcp/127.0.0.1:{port}"]
+        router, endpoint = start_router()
+        settings = BusSettings(mode="client", connect=[endpoint], multicast=False)
+        echo_args = ["client", endpoint]
     else:
         settings = BusSettings(mode="peer", listen=[f"tcp/127.0.0.1:{port}"], connect=[], multicast=False)
         echo_args = ["peer", f"tcp/127.0.0.1:{port}"]
