@@ -121,13 +121,15 @@ class ArmKinematics:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[fid].copy()
 
-    def solve(self, target: pin.SE3, q_init, lower=None, upper=None, position_only: bool = False) -> IKSolution:
+    def solve(self, target: pin.SE3, q_init, lower=None, upper=None, position_only: bool = False,
+              params: IKParams | None = None) -> IKSolution:
         """Damped least squares from ``q_init`` (clipped into the box), each iterate projected into the box
-        [``lower``, ``upper``] (default: the joint limits; a narrower box is intersected with them).
+        [``lower``, ``upper``] (default: the joint limits; a narrower box is intersected with them); ``params``
+        overrides the solver's own for this call.
 
         Returns at the first iterate within tolerance: a target already reached returns ``q_init`` unchanged.
         """
-        p, model, data, fid = self.params, self.model, self.data, self.frame_id
+        p, model, data, fid = params or self.params, self.model, self.data, self.frame_id
         lo = self.lower if lower is None else np.maximum(self.lower, lower)
         hi = self.upper if upper is None else np.minimum(self.upper, upper)
         if np.any(lo > hi):

@@ -90,7 +90,6 @@ class DualArmIK:
     def __init__(self, config: IKConfig = IKConfig(), frame: str = "palm"):
         self.config = config
         self.kin = {side: ArmKinematics(side, frame, config.solver) for side in al.SIDES}
-        self.free_kin = {side: ArmKinematics(side, frame, config.free_solver) for side in al.SIDES}
         self._goal: dict[str, np.ndarray | None] = {side: None for side in al.SIDES}
 
     def reset(self) -> None:
@@ -113,7 +112,7 @@ class DualArmIK:
             return ArmIKResult(side, sol.q, "converged" if sol.converged else "tracking", sol.pos_err, sol.rot_err,
                                sol.iterations)
         goal = q_prev if self._goal[side] is None else self._goal[side]
-        free = self.free_kin[side].solve(target, goal)  # without the rate box: reachable on this branch?
+        free = kin.solve(target, goal, params=c.free_solver)  # without the rate box: reachable on this branch?
         if self._close_enough(free):
             swing, sweep = float(np.max(np.abs(free.q - goal))), self.sweep(side, goal, free.q)
             if swing <= c.max_reconfigure and sweep <= c.max_sweep:
