@@ -1,0 +1,89 @@
+"""What the DAgger loop reads of a simulated robot (privileged access): the detector's sample and the full
+physics state, so a second simulator (a "shadow", same task and seed) can continue from exactly where a policy
+left the scene and the scripted expert can be tried there before the operator replays it.
+
+``SceneState`` is plain data (lists of floats, dicts of bools): it crosses a process boundary in the episode
+API's reply (``scene_robot.SceneReportingRobot``) as well as it is used in-process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from services.robot_sim.mujoco_robot import MujocoRobot
+from training.dagger.detector import TaskSample
+
+OBJECTS = {"pick_place": "block", "open_box": "toy"}  # the object each task's hand must carry
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, warm start, ctrl, mocap, time, ...
+
+
+def task_object(task: str) -> str:
+    try:
+        return OBJECTS[task]
+    except KeyError:
+        raise KeyError(f"no task object known for task {task!r}; valid: {', '.join(sorted(OBJECTS))}") from None
+
+
+def object_held(robot: MujocoRobot) -> bool:
+    """The robot touches the task's object now (the contact test the task conditions use for 'held')."""
+    with robot.lock:
+        gid = robot.model.geom(task_object(robot.task.name)).id
+        return bool(robot.task.robot_touches(robot.data, gid))
+
+
+def task_sample(robot: MujocoRobot) -> TaskSample:
+    return TaskSample.from_status(robot.task_status(), held=object_held(robot))
+
+
+@dataclass(frozen=True)
+class SceneState:
+    task: str
+    seed: int
+    step: int
+    physics: list[float]  # mj_getState(STATE_SPEC)
+    done: dict[str, bool]  # latched subtasks
+    done_step: dict[str, int]
+    command: list[float]  # the command the robot executes now (24)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SceneState":
+        for name in ("task", "seed", "step", "physics", "done", "done_step", "command"):
+            if name not in d:
+                raise ValueError(f"scene.{name}: missing (got keys {sorted(d)})")
+        return cls(str(d["task"]), int(d["seed"]), int(d["step"]), [float(v) for v in d["physics"]],
+                   {str(k): bool(v) for k, v in d["done"].items()},
+                   {str(k): int(v) for k, v in d["done_step"].items()}, [float(v) for v in d["command"]])
+
+
+def capture(robot: MujocoRobot, command=None) -> SceneState:
+    """The robot's physics state; ``command``: the robot's current command (default: its last one sent)."""
+    with robot.lock:
+        m, d = robot.model, robot.data
+        buf = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+        mujoco.mj_getState(m, d, buf, STATE_SPEC)
+        status = robot.task_status()
+        cmd = robot.read_state().last_command if command is None else command
+    return SceneState(status["task"], int(status["seed"]), int(status["step"]), buf.tolist(),
+                      dict(status["subtasks"]), dict(status["done_step"]), np.asarray(cmd, float).tolist())
+
+
+def restore(shadow: MujocoRobot, state: SceneState) -> None:
+    """Put ``shadow`` (any MujocoRobot) into ``state``: reset to the task and seed (static layout, e.g. the box
+    position, comes from the seed), then the physics state and the latched subtasks."""
+    shadow.reset(state.task, state.seed)
+    with shadow.lock:
+        m, d = shadow.model, shadow.data
+        buf = np.asarray(state.physics, float)
+        if buf.shape != (mujoco.mj_stateSize(m, STATE_SPEC),):
+            raise ValueError(f"scene.physics: {buf.shape[0]} values, the {state.task} model needs "
+                             f"{mujoco.mj_stateSize(m, STATE_SPEC)}")
+        mujoco.mj_setState(m, d, buf, STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        shadow.progress.done.update(state.done)
+        shadow.progress.done_step.update(state.done_step)
