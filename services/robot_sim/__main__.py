@@ -35,7 +35,7 @@ def mujoco_robot(settings: RobotSimSettings) -> RobotInterface:
     from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: PLC0415
 
     extra = {} if settings.physics_dt is None else {"physics_dt": settings.physics_dt}
-    cfg = SimConfig(robot_id=settings.robot_id, task=settings.task, seed=settings.seed,
+    cfg = SimConfig(robot_id=settings.robot_id, task=settings.task, seed=settings.seed, objects=settings.objects,
                     image_hw=(settings.image_height, settings.image_width), cameras=tuple(settings.cameras),
                     control_dt=settings.control_dt, render=settings.render and settings.camera_hz > 0,
                     gl_backend=settings.gl_backend, **extra)

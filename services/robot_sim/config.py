@@ -41,6 +41,7 @@ class SimConfig:
     gl_backend: str = "egl"  # "egl" | "osmesa"; falls back to the other one when it cannot start
     camera_fovy_deg: float = 42.5  # Intel RealSense D435 colour camera, vertical field of view
     max_episode_s: float = 60.0
+    objects: str = "seen"  # "seen" (the objects of the training data) | "unseen" (held out: tasks.object_sets)
 
     def __post_init__(self):
         for name in ("kp", "kd", "torque_limit"):
@@ -56,6 +57,8 @@ class SimConfig:
             raise ValueError(f"image_hw must be (H, W) with both >= 8, got {self.image_hw}")
         if self.gl_backend not in ("egl", "osmesa"):
             raise ValueError(f"gl_backend must be 'egl' or 'osmesa', got {self.gl_backend!r}")
+        if self.objects not in ("seen", "unseen"):
+            raise ValueError(f"objects: unknown object set {self.objects!r}; valid: seen, unseen")
         from services.robot_sim.model.names import CAMERAS  # noqa: PLC0415 (no mujoco import here)
         bad = [c for c in self.cameras if c not in CAMERAS]
         if bad:

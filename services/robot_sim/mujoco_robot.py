@@ -58,7 +58,7 @@ class MujocoRobot(EpisodicRobot):
 
     # ---- model lifecycle
     def _build(self, task_name: str) -> None:
-        task = make_task(task_name)
+        task = make_task(task_name, self.config.objects)
         model = build_model(self.config, task)
         task.bind(model)
         old = self._renderer

@@ -1,7 +1,7 @@
 """Process settings of the robot_sim service: env vars ``EW2D_ROBOT_*`` and the matching command-line flags,
 generated from the fields by ``shared.kit.parse_settings``.
 
-    python -m services.robot_sim --robot-id robot0 --task open_box --seed 0 --camera-hz 30 --hold-after-s 0.2
+    python -m services.robot_sim --robot-id robot0 --task open_box --seed 0 --objects seen --camera-hz 30
 
 Flags win over env vars, env vars over the defaults. Built once in ``__main__`` and passed down.
 """
@@ -23,6 +23,7 @@ class RobotSimSettings(BaseSettings):
     robot_id: Identifier = "robot0"
     task: str = "open_box"
     seed: int = 0
+    objects: Literal["seen", "unseen"] = "seen"  # the task's object set (unseen: held-out shapes and colours)
     image_height: Annotated[int, Field(ge=8, le=2048)] = 240
     image_width: Annotated[int, Field(ge=8, le=2048)] = 320
     cameras: CommaList = Field(default_factory=lambda: ["top", "wrist_left", "wrist_right"])

@@ -16,11 +16,12 @@ def task_names() -> tuple[str, ...]:
     return tuple(sorted(_registry()))
 
 
-def make_task(name: str) -> Task:
+def make_task(name: str, objects: str = "seen") -> Task:
+    """The task ``name`` with the object set ``objects`` (``object_sets.OBJECT_SETS``: "seen" or "unseen")."""
     reg = _registry()
     if name not in reg:
         raise KeyError(f"unknown task {name!r}; valid: {', '.join(sorted(reg))}")
-    return reg[name]()
+    return reg[name](objects=objects)
 
 
 __all__ = ["Progress", "Subtask", "Task", "make_task", "task_names"]

@@ -2,7 +2,9 @@
 
 A box with a sliding lid stands on the table; a toy lies inside. The left hand grips the lid's handle and slides
 the lid open (4 points), the right hand takes the toy out of the box (3) and puts it on the green pad (3).
-Subtasks count in order; success = all three. The box, the toy and the pad are placed by seed.
+Subtasks count in order; success = all three. The box, the toy and the pad are placed by seed. With
+``objects="unseen"`` the toy is one of the held-out shapes in a held-out colour (``object_sets``), drawn after the
+layout.
 
 (A lid hinged on one edge was tried first: swinging it open with a rigid grip needs ~110 deg of wrist roll, which
 the Piper's joint4/joint5 ranges do not give along the arc, so the lid slides on rails instead.)
@@ -15,7 +17,10 @@ import numpy as np
 
 from services.robot_sim.model import names
 from services.robot_sim.tasks.base import Subtask, Task
-from services.robot_sim.tasks.objects import ENV, add_free_box, add_target_pad, body_pose, set_free_pose, yaw_quat
+from services.robot_sim.tasks.object_sets import UNSEEN_SHAPES, check_object_set, draw_look
+from services.robot_sim.tasks.objects import (
+    ENV, add_free_box, add_free_shapes, add_target_pad, body_pose, set_free_pose, show_shape, yaw_quat,
+)
 
 BOX_HALF = (0.115, 0.09)  # outer half extents in x, y [m]
 WALL_H, WALL_T, FLOOR_T = 0.07, 0.008, 0.006
@@ -40,6 +45,11 @@ class OpenBox(Task):
     object_categories = ("box", "lid", "toy", "pad")
     subtasks = (Subtask("open_lid", 4), Subtask("take_out", 3), Subtask("place", 3))
     max_steps = 900
+
+    def __init__(self, objects: str = "seen"):
+        super().__init__()
+        self.objects = check_object_set(objects)
+        self._geom_names = ["toy"]
 
     def add_to_spec(self, spec: mujoco.MjSpec) -> None:
         box = spec.worldbody.add_body(name="box", pos=[0.37, 0.03, 0.0])
@@ -66,13 +76,17 @@ class OpenBox(Task):
         lid.add_geom(name="lid_handle", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, HANDLE_Z],
                      size=list(HANDLE_HALF), mass=0.02, rgba=[0.25, 0.35, 0.75, 1.0], friction=[1.0, 0.01, 0.001],
                      condim=4, **touch_only)
-        add_free_box(spec, "toy", TOY_HALF, 0.08, (0.9, 0.35, 0.6, 1.0))
+        if self.objects == "seen":
+            add_free_box(spec, "toy", TOY_HALF, 0.08, (0.9, 0.35, 0.6, 1.0))
+        else:
+            self._geom_names = add_free_shapes(spec, "toy", UNSEEN_SHAPES[self.name], 0.08)
         add_target_pad(spec, "pad", PAD_HALF)
 
     def bind(self, model):
         super().bind(model)
         self._box_body = model.body("box").id
-        self._toy_geom = model.geom("toy").id
+        self._toy_geoms = [model.geom(g).id for g in self._geom_names]
+        self._toy_geom = self._toy_geoms[0]
         self._pad_mocap = model.body("pad").mocapid[0]
         self._lid_qadr = model.jnt_qposadr[model.joint("lid_slide").id]
 
@@ -84,6 +98,10 @@ class OpenBox(Task):
         toy = (bx + u(TOY_RANGE["dx"]), by + u(TOY_RANGE["dy"]), FLOOR_T + TOY_HALF[2] + 0.002)
         set_free_pose(model, data, "toy", toy, yaw_quat(u(TOY_RANGE["yaw"])))
         data.mocap_pos[self._pad_mocap] = (u(PAD_RANGE["x"]), u(PAD_RANGE["y"]), 0.0005)
+        if self.objects == "unseen":
+            self.look = draw_look(rng, self.name)
+            show_shape(model, self._toy_geoms, self.look)
+            self._toy_geom = self._toy_geoms[self.look.shape]
 
     # ---- scene queries (also used by the expert's plan)
     def pad_xy(self, data) -> np.ndarray:

@@ -1,4 +1,8 @@
-"""Short task for quick tests: pick up a block with the right hand and put it on a pad (5 + 5 points)."""
+"""Short task for quick tests: pick up a block with the right hand and put it on a pad (5 + 5 points).
+
+With ``objects="unseen"`` the red block is one of the held-out shapes in a held-out colour
+(``object_sets``), drawn after the layout, and the instruction names it.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,10 @@ import mujoco
 import numpy as np
 
 from services.robot_sim.tasks.base import Subtask, Task
-from services.robot_sim.tasks.objects import add_free_box, add_target_pad, body_pose, set_free_pose, yaw_quat
+from services.robot_sim.tasks.object_sets import UNSEEN_SHAPES, check_object_set, draw_look
+from services.robot_sim.tasks.objects import (
+    add_free_box, add_free_shapes, add_target_pad, body_pose, set_free_pose, show_shape, yaw_quat,
+)
 
 BLOCK_HALF = (0.02, 0.045, 0.02)
 PAD_HALF = (0.05, 0.05)
@@ -22,14 +29,24 @@ class PickPlace(Task):
     object_categories = ("block", "pad")
     subtasks = (Subtask("grasp_lift", 5), Subtask("place", 5))
     max_steps = 330
+    UNSEEN_INSTRUCTION = "pick up the {} with the right hand and put it on the green pad"
+
+    def __init__(self, objects: str = "seen"):
+        super().__init__()
+        self.objects = check_object_set(objects)
+        self._geom_names = ["block"]
 
     def add_to_spec(self, spec: mujoco.MjSpec) -> None:
-        add_free_box(spec, "block", BLOCK_HALF, 0.08, (0.85, 0.15, 0.12, 1.0))
+        if self.objects == "seen":
+            add_free_box(spec, "block", BLOCK_HALF, 0.08, (0.85, 0.15, 0.12, 1.0))
+        else:
+            self._geom_names = add_free_shapes(spec, "block", UNSEEN_SHAPES[self.name], 0.08)
         add_target_pad(spec, "pad", PAD_HALF)
 
     def bind(self, model):
         super().bind(model)
-        self._block_geom = model.geom("block").id
+        self._block_geoms = [model.geom(g).id for g in self._geom_names]
+        self._block_geom = self._block_geoms[0]
         self._pad_mocap = model.body("pad").mocapid[0]
 
     def randomize(self, model, data, rng):
@@ -37,6 +54,11 @@ class PickPlace(Task):
         set_free_pose(model, data, "block", (u(BLOCK_RANGE["x"]), u(BLOCK_RANGE["y"]), BLOCK_HALF[2]),
                       yaw_quat(u(BLOCK_RANGE["yaw"])))
         data.mocap_pos[self._pad_mocap] = (u(PAD_RANGE["x"]), u(PAD_RANGE["y"]), 0.0005)
+        if self.objects == "unseen":
+            self.look = draw_look(rng, self.name)
+            show_shape(model, self._block_geoms, self.look)
+            self._block_geom = self._block_geoms[self.look.shape]
+            self.instruction = self.UNSEEN_INSTRUCTION.format(self.look.describe())
 
     def pad_xy(self, data) -> np.ndarray:
         return data.mocap_pos[self._pad_mocap][:2].copy()
