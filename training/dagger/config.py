@@ -1,0 +1,42 @@
+"""``DaggerConfig``: one frozen dataclass for a DAgger collection run (lock-step or over the process loop)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from robot_runtime import RuntimeConfig
+from training.dagger.detector import DetectorConfig, detector_config
+from training.dagger.operator import OperatorConfig
+from training.dagger.recovery import STRATEGIES
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    detector: DetectorConfig | None = None  # None: the task's default (detector.DETECTOR_CONFIGS)
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    chunk_every: int = 10  # control ticks between policy chunks (each answers the newest observation)
+    recovery_budget_s: float = 30.0  # the longest recovery plan (and takeover) allowed
+    engage_timeout_s: float = 3.0  # the takeover must engage this soon after the operator starts
+    strategies: tuple[str, ...] = STRATEGIES  # recovery strategies tried in the shadow, in order
+    keep_failed: bool = False  # also store episodes whose recovery did not reach success
+    render: bool = False  # cameras in the observations (a policy that looks needs them; the store keeps them)
+    image_hw: tuple[int, int] = (240, 320)
+    cameras: tuple[str, ...] = ("top", "wrist_left", "wrist_right")
+    policy_seed: int = 0  # the policy's noise seed base
+
+    def __post_init__(self):
+        if self.chunk_every < 1:
+            raise ValueError(f"chunk_every: must be >= 1, got {self.chunk_every}")
+        for name in ("recovery_budget_s", "engage_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
+        bad = [s for s in self.strategies if s not in STRATEGIES]
+        if bad or not self.strategies:
+            raise ValueError(f"strategies: a non-empty subset of {STRATEGIES}, got {self.strategies}")
+
+    def detector_for(self, task: str) -> DetectorConfig:
+        return self.detector if self.detector is not None else detector_config(task)
+
+    def with_(self, **changes) -> "DaggerConfig":
+        return replace(self, **changes)
