@@ -20,6 +20,7 @@ from safetensors.torch import save_file
 
 from training.geoformer.config import GeoFormerConfig
 from training.geoformer.model import GeoFormer
+from training.optim_state import optimizer_state, optimizer_tensors
 
 KIND_MODEL = "geoformer-model"
 KIND_TRAINING = "geoformer-training"
@@ -66,26 +67,6 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"
     return model.to(device).eval(), json.loads(meta.get("meta", "{}")), refs
 
 
-def _optimizer_tensors(prefix: str, opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], str]:
-    sd = opt.state_dict()
-    tensors = {f"{prefix}.{idx}.{name}": (v if torch.is_tensor(v) else torch.tensor(v))
-               for idx, state in sd["state"].items() for name, v in state.items()}
-    return tensors, json.dumps(sd["param_groups"])
-
-
-def _optimizer_state(prefix: str, tensors: dict[str, torch.Tensor], groups_json: str) -> dict:
-    state: dict[int, dict] = {}
-    for key, v in tensors.items():
-        if key.startswith(prefix + "."):
-            idx, name = key[len(prefix) + 1:].split(".", 1)
-            state.setdefault(int(idx), {})[name] = v
-    groups = json.loads(groups_json)
-    for g in groups:
-        if "betas" in g:
-            g["betas"] = tuple(g["betas"])
-    return {"state": state, "param_groups": groups}
-
-
 def save_training(path: str | Path, cfg: GeoFormerConfig, step: int, model: torch.nn.Module,
                   critic: torch.nn.Module, opt_g: torch.optim.Optimizer, opt_c: torch.optim.Optimizer,
                   history: torch.Tensor, generator: torch.Generator, extra: dict | None = None,
@@ -93,8 +74,8 @@ def save_training(path: str | Path, cfg: GeoFormerConfig, step: int, model: torc
     tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
     tensors |= {f"ema.{k}": v for k, v in (ema.state_dict().items() if ema is not None else ())}
     tensors |= {f"critic.{k}": v for k, v in critic.state_dict().items()}
-    g_t, g_groups = _optimizer_tensors("opt_g", opt_g)
-    c_t, c_groups = _optimizer_tensors("opt_c", opt_c)
+    g_t, g_groups = optimizer_tensors("opt_g", opt_g)
+    c_t, c_groups = optimizer_tensors("opt_c", opt_c)
     tensors |= g_t | c_t
     tensors["history"] = history
     tensors["rng"] = generator.get_state()
@@ -115,8 +96,8 @@ def load_training(path: str | Path) -> dict:
         "model": {k[6:]: v for k, v in tensors.items() if k.startswith("model.")},
         "critic": {k[7:]: v for k, v in tensors.items() if k.startswith("critic.")},
         "ema": {k[4:]: v for k, v in tensors.items() if k.startswith("ema.")} or None,
-        "opt_g": _optimizer_state("opt_g", tensors, meta["opt_g_groups"]),
-        "opt_c": _optimizer_state("opt_c", tensors, meta["opt_c_groups"]),
+        "opt_g": optimizer_state("opt_g", tensors, meta["opt_g_groups"]),
+        "opt_c": optimizer_state("opt_c", tensors, meta["opt_c_groups"]),
         "history": tensors["history"],
         "rng": tensors["rng"],
         "meta": json.loads(meta.get("meta", "{}")),

@@ -115,17 +115,26 @@ class PolicyModel(nn.Module):
         return self.action_out(self.norm_out(h))
 
     # ------------------------------------------------------------------ training / inference
-    def loss(self, batch: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+    def loss(self, batch: dict, generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
+             time: torch.Tensor | None = None) -> torch.Tensor:
         """Flow-matching loss (``flow_matching_loss``) on one batch, actions normalised with the stored stats
-        (paper eq. (23), Appendix A)."""
+        (paper eq. (23), Appendix A). ``noise`` (B, H, d_a) and ``time`` (B,) are drawn from ``generator`` unless
+        given (a trainer that shards one global batch over processes passes each sample's own draws)."""
         x1 = normalize_actions(batch["actions"].to(self.device, torch.float32), self.action_mean, self.action_std)
         b = x1.shape[0]
-        x0 = torch.randn(x1.shape, generator=generator, device=generator.device if generator else self.device)
-        x0 = x0.to(self.device)
-        t = sample_flow_time(b, *self.config.time_beta, generator=generator, device=self.device)
+        if noise is None:
+            noise = torch.randn(x1.shape, generator=generator, device=generator.device if generator else self.device)
+        x0 = noise.to(self.device, torch.float32)
+        if time is None:
+            time = sample_flow_time(b, *self.config.time_beta, generator=generator, device=self.device)
+        t = time.to(self.device, torch.float32)
         v = self.velocity(flow_interpolate(x0, x1, t), t, self.encode_prefix(batch))
         pad = batch.get("action_is_pad")
         return flow_matching_loss(v, x0, x1, None if pad is None else pad.to(self.device))
+
+    def forward(self, batch: dict, noise: torch.Tensor | None = None, time: torch.Tensor | None = None) -> torch.Tensor:
+        """The training loss (``loss``), so DistributedDataParallel can wrap the model."""
+        return self.loss(batch, noise=noise, time=time)
 
     def sample(self, batch: dict, num_steps: int | None = None, generator: torch.Generator | None = None,
                noise: torch.Tensor | None = None) -> torch.Tensor:
