@@ -24,6 +24,7 @@ class DaggerConfig:
     image_hw: tuple[int, int] = (240, 320)
     cameras: tuple[str, ...] = ("top", "wrist_left", "wrist_right")
     policy_seed: int = 0  # the policy's noise seed base
+    policy_device: str = "auto"  # a checkpoint's device: auto | cpu | cuda | cuda:N
 
     def __post_init__(self):
         if self.chunk_every < 1:

@@ -220,7 +220,7 @@ def collect_dagger(policy, task: str, seeds: Iterable[int], store: EpisodeStore,
                    config: DaggerConfig = DaggerConfig(), progress=None) -> dict:
     """Collect one DAgger episode per seed (seeds the store has seen are skipped); returns the summary.
     ``progress(result)`` is called after each episode."""
-    infer, policy_id = as_chunk_fn(policy, seed=config.policy_seed)
+    infer, policy_id = as_chunk_fn(policy, device=config.policy_device, seed=config.policy_seed)
     seen = done_seeds(store, task)
     todo = [int(s) for s in seeds if int(s) not in seen]
     skipped = [int(s) for s in seeds if int(s) in seen]

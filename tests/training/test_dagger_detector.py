@@ -1,0 +1,104 @@
+"""The DAgger failure detector on hand-made task-status sequences: stalled, dropped, timeout, and what must not
+fire (progress, success, a placed object, a hold never confirmed)."""
+
+from __future__ import annotations
+
+import pytest
+
+from training.dagger.detector import DetectorConfig, FailureDetector, TaskSample, detector_config
+
+DT = 0.1  # seconds per step in these sequences
+SUB = ("grasp_lift", "place")
+
+
+def sample(step, score=0, done=(), held=None, success=False) -> TaskSample:
+    return TaskSample(step, score, success, {n: n in done for n in SUB}, held)
+
+
+def run(det: FailureDetector, samples):
+    """The first (step, Failure) that fires, or None."""
+    for s in samples:
+        f = det.update(s)
+        if f is not None:
+            return s.step, f
+    return None
+
+
+def detector(max_steps=1000, **kw) -> FailureDetector:
+    base = dict(stall_s=2.0, drop_s=0.5, grasp_confirm_s=0.3, timeout_fraction=0.9, hold_subtask="grasp_lift", dt=DT)
+    return FailureDetector(DetectorConfig(**{**base, **kw}), max_steps)
+
+
+def test_a_score_that_does_not_move_for_stall_s_is_stalled_at_exactly_that_step():
+    step, f = run(detector(), [sample(k) for k in range(100)])
+    assert (step, f.reason, f.step) == (20, "stalled", 20) and "unchanged since step 0" in f.detail
+
+
+def test_progress_restarts_the_stall_clock():
+    seq = [sample(k) for k in range(15)] + [sample(k, 5, ("grasp_lift",), held=True) for k in range(15, 60)]
+    step, f = run(detector(rules=("stalled",)), seq)
+    assert f.reason == "stalled" and step == 35
+
+
+def test_an_object_let_go_after_the_grasp_is_dropped_after_drop_s():
+    seq = ([sample(k, held=False) for k in range(5)] + [sample(k, held=True) for k in range(5, 10)]
+           + [sample(k, held=False) for k in range(10, 30)])
+    step, f = run(detector(), seq)
+    assert f.reason == "dropped" and step == 9 + 5  # last held at 9, 0.5 s later
+
+
+def test_a_touch_shorter_than_the_grasp_confirmation_is_not_a_grasp():
+    seq = [sample(k, held=k in (3, 4)) for k in range(19)]  # two steps held (0.2 s < 0.3 s)
+    assert run(detector(), seq) is None
+
+
+def test_a_latched_hold_subtask_counts_as_grasped_and_a_placed_object_is_not_dropped():
+    lifted = [sample(k, 5, ("grasp_lift",), held=k < 8) for k in range(15)]
+    assert run(detector(), lifted)[1].reason == "dropped"
+    placed = [sample(k, 5, ("grasp_lift",), held=True) for k in range(8)] + \
+        [sample(k, 10, ("grasp_lift", "place"), held=False) for k in range(8, 19)]
+    assert run(detector(), placed) is None
+
+
+def test_unknown_hold_state_never_drops_and_no_hold_subtask_disables_the_rule():
+    seq = [sample(k, 5, ("grasp_lift",), held=None) for k in range(19)]
+    assert run(detector(), seq) is None
+    seq = [sample(k, held=k < 5) for k in range(19)]
+    assert run(detector(hold_subtask=None), seq) is None
+
+
+def test_timeout_fires_at_the_fraction_of_max_steps():
+    seq = [sample(k, score=k // 10) for k in range(200)]  # always progressing: no stall
+    step, f = run(detector(max_steps=100, timeout_fraction=0.5), seq)
+    assert (step, f.reason) == (50, "timeout")
+
+
+def test_nothing_fires_on_success_and_a_failure_is_sticky_until_reset():
+    det = detector()
+    assert run(det, [sample(k, 10, SUB, success=True) for k in range(100)]) is None
+    det = detector()
+    step, f = run(det, [sample(k) for k in range(25)])
+    assert det.update(sample(30, 5, ("grasp_lift",))) is f
+    det.reset()
+    assert det.failure is None and det.update(sample(31)) is None
+
+
+def test_rules_select_what_may_fire():
+    assert run(detector(max_steps=30, rules=("timeout",)), [sample(k) for k in range(40)])[1].reason == "timeout"
+
+
+@pytest.mark.parametrize("kw, field", [({"stall_s": 0}, "stall_s"), ({"timeout_fraction": 1.5}, "timeout_fraction"),
+                                       ({"rules": ("bored",)}, "rules"), ({"drop_s": -1}, "drop_s")])
+def test_bad_configuration_names_the_field(kw, field):
+    with pytest.raises(ValueError, match=field):
+        DetectorConfig(**kw)
+
+
+def test_status_dicts_are_read_and_a_missing_field_is_named():
+    s = TaskSample.from_status({"step": 3, "score": 5, "success": False, "subtasks": {"grasp_lift": True},
+                                "task": "pick_place"}, held=True)
+    assert (s.step, s.score, s.held, dict(s.subtasks)) == (3, 5, True, {"grasp_lift": True})
+    with pytest.raises(ValueError, match="status.subtasks"):
+        TaskSample.from_status({"step": 1, "score": 0, "success": False})
+    with pytest.raises(KeyError, match="valid: open_box, pick_place"):
+        detector_config("stack_cups")
