@@ -1,0 +1,189 @@
+"""Lock-step evaluation in one process: the robot_sim service's runtime over a MujocoRobot, ticked in simulated time.
+
+Each tick is ``RobotRuntime.tick()`` -- the code the robot_sim service runs at 30 Hz (inbox, ChunkExecutor with
+the overlap blending of paper eq. (19), Appendix A, the source mux, the safety layer, the watchdog) with its
+service defaults (``RobotSimSettings().runtime_config()``). The observation it publishes goes through the bus
+codec (JPEG at the service's quality by default) and the inference service's ``PolicyHost`` / ``Policy``
+(``LocalModelPolicy``: ``observation_batch`` with ``resize_image``, per-observation noise, clipping); the chunk is
+re-stamped as the Zenoh node stamps it and submitted to the runtime as an ActionChunk.
+
+Time is simulated: the runtime's clock is the tick count times the control period and physics only advances in
+``tick()``, so **the policy's compute does not count against the control period** -- however slow the model, the
+robot waits for it. Latency is modelled instead: a chunk computed from the observation of tick k is submitted
+before tick ``k + 1 + latency_ticks`` (0: in time for the next tick; the executor skips the steps that are already
+past, as on the real robot). Cadence as the Zenoh node's: ``asap`` serves the newest observation once the worker
+is free -- an inference occupies it for ``max(1, latency_ticks)`` ticks -- and ``every_k`` serves it once its
+step is at least k past the last served one. Images are rendered from the state of the tick they are published
+at (the service renders on a grabber thread at ``--camera-hz``, so its frames can be up to a tick older).
+
+For a fixed seed list, task, object set and policy the results are identical run to run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from robot_runtime import RobotRuntime, RuntimeConfig
+from shared import codec
+from shared.messages import ActionChunk, Observation, RobotStatus, TakeoverEvent
+from services.inference.host import PolicyHost
+from services.inference.settings import InferenceSettings
+from services.robot_sim.config import SimConfig
+from services.robot_sim.mujoco_robot import MujocoRobot
+from services.robot_sim.settings import RobotSimSettings
+from services.robot_sim.tasks import task_names
+from services.robot_sim.tasks.object_sets import check_object_set
+from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
+from training.eval.report import episode_record, summary
+
+_INFER = InferenceSettings.model_fields
+_ROBOT = RobotSimSettings.model_fields
+
+
+@dataclass(frozen=True)
+class LockstepOptions:
+    """How the loop runs; defaults are the inference / robot_sim services' defaults where they have one."""
+
+    cadence: Literal["asap", "every_k"] = _INFER["cadence"].default
+    every_k: int = _INFER["every_k"].default
+    latency_ticks: int = 1  # the chunk of tick k's observation is submitted before tick k + 1 + latency_ticks
+    max_steps: int | None = None  # None: the task's episode budget
+    image_format: Literal["jpeg", "png", "raw"] = _ROBOT["image_format"].default
+    jpeg_quality: int = _ROBOT["jpeg_quality"].default
+
+    def __post_init__(self):
+        if self.cadence not in ("asap", "every_k"):
+            raise ValueError(f"cadence: unknown {self.cadence!r}; valid: asap, every_k")
+        for name, low in (("every_k", 1), ("latency_ticks", 0), ("jpeg_quality", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"{name}: must be an integer >= {low}, got {v!r}")
+        if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
+                                           or self.max_steps < 1):
+            raise ValueError(f"max_steps: must be a positive integer or None, got {self.max_steps!r}")
+        if self.image_format not in ("jpeg", "png", "raw"):
+            raise ValueError(f"image_format: unknown {self.image_format!r}; valid: jpeg, png, raw")
+
+
+class _LastObservation:
+    """The runtime's sink: keeps the newest observation (status and takeover messages are not needed here)."""
+
+    def __init__(self) -> None:
+        self.obs: Observation | None = None
+
+    def observation(self, msg: Observation) -> None:
+        self.obs = msg
+
+    def status(self, msg: RobotStatus) -> None:
+        pass
+
+    def takeover(self, msg: TakeoverEvent) -> None:
+        pass
+
+
+class LockstepEvaluator:
+    """``LockstepEvaluator(policy, "open_box").run([100000, 100001])`` -> the report (``training.eval.report``).
+
+    ``policy``: a checkpoint path, a PolicyModel, a ``services.inference.policy.Policy``, a callable
+    ``batch -> (H, 24)`` or ``training.eval.policies.EXPERT``. The robot renders the policy's cameras at its
+    ``camera_hw`` (none for the expert). Use with ``with`` (the robot's renderer is released on exit).
+    """
+
+    def __init__(self, policy: PolicySpec, task: str = "open_box", *, objects: str = "seen",
+                 options: LockstepOptions = LockstepOptions(), device: str = "auto", noise_seed: int = 0,
+                 runtime: RuntimeConfig | None = None):
+        if task not in task_names():
+            raise ValueError(f"task: unknown {task!r}; valid: {', '.join(task_names())}")
+        self.task, self.objects, self.options = task, check_object_set(objects), options
+        expert = isinstance(policy, str) and policy == EXPERT
+        resolved = None if expert else make_policy(policy, device=device, seed=noise_seed)
+        cameras, hw = policy_view(resolved) if resolved is not None else ((), (48, 64))
+        self.checkpoint = str(policy) if isinstance(policy, (str, Path)) and not expert else None
+        self.cameras = cameras
+        self.robot = MujocoRobot(SimConfig(task=task, objects=objects, image_hw=hw, render=bool(cameras),
+                                           cameras=cameras or ("top",)))
+        self.robot.connect()
+        self.policy = resolved if resolved is not None else make_policy(EXPERT, self.robot)
+        self.host = PolicyHost(self.policy, instance="lockstep")
+        self.cfg = runtime or RobotSimSettings.model_construct().runtime_config()
+        self._now, self._render = 0.0, False
+        self.sink = _LastObservation()
+        self.runtime = RobotRuntime(self.robot, self.cfg, self.sink, frames=self._frames, clock=lambda: self._now)
+        self.chunks = 0
+
+    def _frames(self) -> dict[str, np.ndarray]:
+        return self.robot.render(self.cameras) if self._render else {}
+
+    def _wire(self, obs: Observation) -> Observation:
+        """The observation as the inference service receives it (encoded and decoded by the bus codec)."""
+        o = self.options
+        if o.image_format == "raw":
+            return obs
+        return codec.decode(codec.encode(obs, o.image_format, o.jpeg_quality), Observation)
+
+    def _infer(self, obs: Observation) -> ActionChunk:
+        chunk, _ = self.host.act(self._wire(obs), "lockstep")
+        self.chunks += 1
+        return chunk.model_copy(update={"header": ActionChunk.header_for(seq=self.chunks, source="inference/lockstep")})
+
+    def _due(self, step: int, last_step: int | None) -> bool:
+        o = self.options
+        return o.cadence == "asap" or last_step is None or not 0 <= step - last_step < o.every_k
+
+    def episode(self, seed: int) -> dict:
+        """One seeded episode until success or the step budget; its record (``report.episode_record``)."""
+        t0 = time.perf_counter()
+        rt, o, dt = self.runtime, self.options, self.cfg.control_dt
+        info = rt.reset_episode(self.task, int(seed))  # what the episode request's reset runs
+        self.policy.reset()
+        max_steps = o.max_steps or int(info["max_steps"])
+        pending: list[tuple[int, ActionChunk]] = []  # (submit before this tick, chunk)
+        free_at, last_step = rt.tick_index, None
+        while rt.episode_step < max_steps:
+            k = rt.tick_index
+            for item in [p for p in pending if p[0] <= k]:
+                pending.remove(item)
+                rt.submit_chunk(item[1])
+            serve = k >= free_at and self._due(rt.episode_step, last_step)
+            self._now, self._render = k * dt, serve and bool(self.cameras)
+            rt.tick()
+            obs = self.sink.obs
+            if serve and obs.mode != "stopped":  # the inference service's default serve_modes
+                pending.append((k + 1 + o.latency_ticks, self._infer(obs)))
+                free_at, last_step = k + max(1, o.latency_ticks), obs.step
+            if self.robot.task_status()["success"]:
+                break
+        status = self.robot.task_status()
+        return episode_record(seed, status, status["step"], time.perf_counter() - t0)
+
+    def settings(self) -> dict:
+        return {**asdict(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
+
+    def run(self, seeds: list[int]) -> dict:
+        """Every seed in order; the report tagged ``"evaluator": "lockstep"``."""
+        t0 = time.perf_counter()
+        episodes = [self.episode(s) for s in seeds]
+        return summary("lockstep", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
+                       policy_id=str(self.policy.metadata.get("policy_id", "")), settings=self.settings(),
+                       wall_s=time.perf_counter() - t0)
+
+    def close(self) -> None:
+        self.robot.close()
+
+    def __enter__(self) -> "LockstepEvaluator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def evaluate_lockstep(policy: PolicySpec, task: str, seeds: list[int], *, objects: str = "seen",
+                      options: LockstepOptions = LockstepOptions(), device: str = "auto") -> dict:
+    """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report."""
+    with LockstepEvaluator(policy, task, objects=objects, options=options, device=device) as ev:
+        return ev.run(list(seeds))

@@ -1,0 +1,74 @@
+"""The evaluation report, shared by both evaluators: one record per episode, the aggregate, ``eval.json`` and
+``eval.md``.
+
+    {"evaluator": "lockstep" | "services", "task", "objects", "checkpoint", "policy_id", "seeds": [...],
+     "settings": {...}, "episodes": [{"seed", "score", "success", "steps", "subtasks", "wall_s"}, ...],
+     "episodes_n", "mean_score", "success_rate", "wall_s"}
+
+Evaluation seeds start at ``DEFAULT_SEED_BASE``: the data generators run jobs 0..N-1 on base seed 0, so episode
+seeds below it are the training scenes' and an evaluation there would score memorised layouts.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+DEFAULT_SEED_BASE = 100_000
+EVALUATORS = ("lockstep", "services")
+
+
+def eval_seeds(episodes: int, seed_base: int = DEFAULT_SEED_BASE) -> list[int]:
+    """``episodes`` consecutive seeds from ``seed_base``; ValueError naming the field for bad values."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes: must be a positive integer, got {episodes!r}")
+    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 0:
+        raise ValueError(f"seed_base: must be a non-negative integer, got {seed_base!r}")
+    return list(range(seed_base, seed_base + episodes))
+
+
+def episode_record(seed: int, status: dict, steps: int, wall_s: float) -> dict[str, Any]:
+    """One episode's result from the task status (``MujocoRobot.task_status`` / the episode request's reply)."""
+    return {"seed": int(seed), "score": int(status["score"]), "success": bool(status["success"]), "steps": int(steps),
+            "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
+
+
+def summary(evaluator: str, episodes: list[dict], *, task: str, objects: str, checkpoint: str | None,
+            policy_id: str, settings: dict, wall_s: float) -> dict[str, Any]:
+    """The report of a run (the JSON shape of the module docstring)."""
+    if evaluator not in EVALUATORS:
+        raise ValueError(f"evaluator: unknown {evaluator!r}; valid: {', '.join(EVALUATORS)}")
+    n = len(episodes)
+    return {"evaluator": evaluator, "task": task, "objects": objects, "checkpoint": checkpoint,
+            "policy_id": policy_id, "seeds": [e["seed"] for e in episodes], "settings": settings,
+            "episodes": episodes, "episodes_n": n,
+            "mean_score": round(sum(e["score"] for e in episodes) / n, 4) if n else 0.0,
+            "success_rate": round(sum(e["success"] for e in episodes) / n, 4) if n else 0.0,
+            "wall_s": round(float(wall_s), 3)}
+
+
+def markdown(report: dict) -> str:
+    """``eval.md``: what ran, then one row per episode, then the aggregate."""
+    r = report
+    lines = [f"# Evaluation: {r['task']} ({r['objects']} objects)", "",
+             f"- evaluator: {r['evaluator']}", f"- policy: {r['policy_id']}",
+             f"- checkpoint: {r['checkpoint'] or '-'}",
+             "- settings: " + ", ".join(f"{k}={v}" for k, v in r["settings"].items()),
+             f"- wall time: {r['wall_s']:.1f} s", "",
+             "| seed | score | success | steps | wall s |", "|---:|---:|:---:|---:|---:|"]
+    lines += [f"| {e['seed']} | {e['score']} | {'yes' if e['success'] else 'no'} | {e['steps']} | {e['wall_s']:.1f} |"
+              for e in r["episodes"]]
+    lines += ["", f"**mean score {r['mean_score']:.2f} / 10, success rate {r['success_rate']:.0%}** "
+                  f"over {r['episodes_n']} episodes", ""]
+    return "\n".join(lines)
+
+
+def write_report(report: dict, out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``eval.json`` and ``eval.md`` into ``out_dir`` (created); returns their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    js, md = out / "eval.json", out / "eval.md"
+    js.write_text(json.dumps(report, indent=2) + "\n")
+    md.write_text(markdown(report))
+    return js, md
