@@ -64,6 +64,15 @@ class Step:
     packet: Any = None  # the operator sample behind it (engaged ticks)
 
 
+def takeover_step_ratio(steps: list[Step], k: int | None) -> float | None:
+    """The largest per-tick command change from 5 ticks before the takeover to 30 after, over the safety rate
+    limit (<= 1: the robot's limiter never had to act there)."""
+    if k is None:
+        return None
+    acts = np.array([s.action for s in steps[max(0, k - 5):k + 30]])
+    return round(float((np.abs(np.diff(acts, axis=0)) / RATE_LIMIT).max()), 4) if len(acts) > 1 else 0.0
+
+
 class LockstepEpisode:
     """One seed: rollout, detection, takeover, recovery, release. ``run()`` -> (steps, result dict)."""
 
@@ -183,12 +192,7 @@ class LockstepEpisode:
     def _takeover_figures(self) -> dict:
         """How the takeover went: the largest per-tick command change around it (vs the safety rate limit),
         the robot's decisions, the session's counters."""
-        out: dict = {}
-        k = self.result["takeover_step"]
-        if k is not None:
-            acts = np.array([s.action for s in self.steps[max(0, k - 5):k + 30]])
-            ratio = np.abs(np.diff(acts, axis=0)) / RATE_LIMIT if len(acts) > 1 else np.zeros((1, al.ACTION_DIM))
-            out["takeover_step_ratio"] = round(float(ratio.max()), 4)
+        out: dict = {"takeover_step_ratio": takeover_step_ratio(self.steps, self.result["takeover_step"])}
         if self.operator is not None:
             c = self.operator.session.counters
             out.update(requests=int(c["requests"]), rejected=int(c["robot_rejected"]), realigned=int(c["realigned"]),

@@ -61,13 +61,14 @@ class SceneState:
                    {str(k): int(v) for k, v in d["done_step"].items()}, [float(v) for v in d["command"]])
 
 
-def capture(robot: MujocoRobot, command=None) -> SceneState:
-    """The robot's physics state; ``command``: the robot's current command (default: its last one sent)."""
+def capture(robot: MujocoRobot, command=None, status: dict | None = None) -> SceneState:
+    """The robot's physics state; ``command``: the robot's current command (default: its last one sent);
+    ``status``: its ``task_status()`` when the caller has it (a subclass's own ``task_status`` passes it)."""
     with robot.lock:
         m, d = robot.model, robot.data
         buf = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
         mujoco.mj_getState(m, d, buf, STATE_SPEC)
-        status = robot.task_status()
+        status = robot.task_status() if status is None else status
         cmd = robot.read_state().last_command if command is None else command
     return SceneState(status["task"], int(status["seed"]), int(status["step"]), buf.tolist(),
                       dict(status["subtasks"]), dict(status["done_step"]), np.asarray(cmd, float).tolist())
