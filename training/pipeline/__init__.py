@@ -1,0 +1,1 @@
+"""The whole training pipeline of paper Alg. 1 (``run_pipeline``) and its co-training ablation (``run_ablation``)."""

@@ -1,0 +1,96 @@
+"""The co-training ablation, one call (the analogue of paper Table II): each row adds one ingredient to the one
+above, with the same robot demonstrations (one R store), the same stage configs and the same evaluation seeds.
+
+    row               stage 1 (HB)   stage 2 sources            DAgger   stage 3
+    R                 -              R                          -        R
+    R + DAgger        -              R                          yes      R + recoveries
+    + G               -              G, R                       yes      R + recoveries
+    + HT raw ego      -              HT (raw ego), G, R         yes      R + recoveries
+    + HT aligned      -              HT (GeoFormer), G, R       yes      R + recoveries
+    + HB (full)       yes            HT (GeoFormer), G, R       yes      R + recoveries
+
+Rows with the same stage-1 / stage-2 recipe share those runs (copied, not retrained). Writes ``ablation.json`` and
+``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared runs included).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from training.pipeline.config import PipelineConfig
+from training.pipeline.run import run_pipeline
+
+ROWS: dict[str, dict] = {
+    "R": {"stage1": False, "stage2": ("R",), "dagger": False},
+    "R + DAgger": {"stage1": False, "stage2": ("R",), "dagger": True},
+    "+ G": {"stage1": False, "stage2": ("G", "R"), "dagger": True},
+    "+ HT raw ego": {"stage1": False, "stage2": ("HT", "G", "R"), "dagger": True},
+    "+ HT aligned": {"stage1": False, "stage2": ("HT_aligned", "G", "R"), "dagger": True},
+    "+ HB (full)": {"stage1": True, "stage2": ("HT_aligned", "G", "R"), "dagger": True},
+}
+
+
+def slug(row: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in row.lower()).strip("_").replace("__", "_")
+
+
+def _row_steps(spec: dict) -> list[str]:
+    steps = (["stage1"] if spec["stage1"] else []) + ["stage2"]
+    return steps + (["dagger"] if spec["dagger"] else []) + ["stage3", "eval"]
+
+
+def _share(done: dict[str, Path], spec: dict, run: Path) -> None:
+    """Copy the stage-1 / stage-2 runs of an earlier row with the same recipe (skipped by resume afterwards)."""
+    key = (spec["stage1"], tuple(spec["stage2"]))
+    src = done.get(key)
+    if src is None:
+        done[key] = run
+        return
+    for stage in ("stage1", "stage2"):
+        if (src / stage).is_dir() and not (run / stage).exists():
+            shutil.copytree(src / stage, run / stage)
+
+
+def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str | Path, *,
+                 rows: Sequence[str] | None = None, geoformer: str | None = None, device: str = "auto",
+                 progress: bool = True, log: Callable[[str], None] = print) -> dict:
+    rows = list(ROWS) if rows is None else list(rows)
+    bad = [r for r in rows if r not in ROWS]
+    if bad:
+        raise ValueError(f"rows: unknown {bad}; valid: {list(ROWS)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    shared: dict[tuple, Path] = {}
+    table = []
+    for row in rows:
+        spec, run = ROWS[row], out / slug(row)
+        run.mkdir(parents=True, exist_ok=True)
+        _share(shared, spec, run)
+        result = run_pipeline(cfg, task, data_root, run, steps=_row_steps(spec), stage2_sources=spec["stage2"],
+                              geoformer=geoformer, device=device, progress=progress, log=log)
+        ev = result["steps"].get("eval", {})
+        table.append({"row": row, "run": str(run), "done": result["done"],
+                      "success_rate": ev.get("success_rate"), "mean_score": ev.get("mean_score"),
+                      "episodes": ev.get("episodes_n"), "evaluator": ev.get("evaluator"),
+                      "wall_s": round(sum(s.get("wall_s", 0.0) for s in result["steps"].values()), 1)})
+        log(f"ablation: {row}: success {ev.get('success_rate')} score {ev.get('mean_score')}")
+    report = {"task": task, "config": cfg.name, "rows": table}
+    (out / "ablation.json").write_text(json.dumps(report, indent=2))
+    (out / "ablation.md").write_text(markdown(report))
+    return report
+
+
+def markdown(report: dict) -> str:
+    lines = [f"# Co-training ablation — {report['task']} (pipeline config `{report['config']}`)", "",
+             "| row | success | mean score (0-10) | episodes | evaluator | compute (wall s) |",
+             "|---|---|---|---|---|---|"]
+    for r in report["rows"]:
+        succ = "—" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} %"
+        score = "—" if r["mean_score"] is None else f"{r['mean_score']:.2f}"
+        lines.append(f"| {r['row']} | {succ} | {score} | {r['episodes'] or '—'} | {r['evaluator'] or '—'} | "
+                     f"{r['wall_s']:.0f} |")
+    lines += ["", "Rows share their stage-1/stage-2 runs where the recipe is the same; compute counts them in each row."]
+    return "\n".join(lines) + "\n"
