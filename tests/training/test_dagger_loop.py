@@ -1,0 +1,54 @@
+"""DAgger over the real loop, every part an OS process: a router, robot_sim (whose status carries the scene), a
+policy service holding the robot still, and per failure the teleop service replaying the recovery with
+``--record``. The detector fires on the status stream, the takeover is requested over teleop's HTTP API and
+engaged by the robot, the operator's motion runs, the release hands the robot back; the stored episode has
+``intervention`` True on one block of ticks, the operator's packets beside them, no command jump above the rate
+limit at the takeover. Plus: a scene captured from a robot and restored in another continues identically."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from services.robot_sim.config import SimConfig
+from services.robot_sim.mujoco_robot import MujocoRobot
+from services.teleop.recorder import load_signals
+from shared import action_layout as al
+from shared.episodes import EpisodeStore
+from training.dagger.config import DaggerConfig
+from training.dagger.loop import collect_over_processes
+from training.dagger.scene import SceneState, capture, restore
+
+
+def test_a_restored_scene_continues_exactly_like_the_original():
+    sim = SimConfig(task="open_box", render=False)
+    with MujocoRobot(sim.with_(seed=3)) as a, MujocoRobot(sim) as b:
+        a.reset("open_box", 3)
+        rng = np.random.default_rng(0)
+        for _ in range(40):
+            a.send_joint_target(al.clip(al.REST + rng.normal(0, 0.05, al.ACTION_DIM)))
+        state = SceneState.from_dict(capture(a).to_dict())  # through plain data, as over the bus
+        restore(b, state)
+        for _ in range(30):
+            cmd = al.clip(al.REST + rng.normal(0, 0.05, al.ACTION_DIM))
+            a.send_joint_target(cmd)
+            b.send_joint_target(cmd)
+        assert np.array_equal(a.read_state().q, b.read_state().q)
+        assert a.task_status()["subtasks"] == b.task_status()["subtasks"]
+
+
+def test_the_process_loop_detects_takes_over_by_http_recovers_and_records(tmp_path):
+    store = EpisodeStore(tmp_path / "dagger")
+    s = collect_over_processes(None, "hold", "pick_place", [1], store, DaggerConfig(keep_failed=True))
+    r = s["results"][0]
+    print({k: r.get(k) for k in ("success", "score", "detector_step", "takeover_step", "end")})
+    assert s["detector_fires"] == {"stalled": 1} and s["takeovers_engaged"] == 1 and r["takeover_requests"] >= 1
+    assert r["end"] == "released" and r["release_http"] == 202 and r["score"] >= 5  # the block at least lifted
+    e = store.load(r["stored_index"])
+    flags = e.intervention
+    k = int(np.argmax(flags))
+    assert k == r["takeover_step"] > r["detector_step"] and flags[k:k + flags.sum()].all()  # one block
+    assert flags.sum() == r["intervention_steps"] > 100 and not flags[-5:].any()  # handed back to the policy
+    assert r["takeover_step_ratio"] <= 1.0 + 1e-4
+    sig = load_signals(e)
+    assert sig.has_packet[flags].mean() > 0.8 and not sig.has_packet[~flags].any()
+    assert (e.meta["generator"], e.meta["seed"], e.meta["task"]) == ("dagger", 1, "pick_place")
