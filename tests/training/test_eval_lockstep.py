@@ -1,0 +1,85 @@
+"""The lock-step evaluator: the scripted expert (as a chunking policy through the robot_sim runtime) solves a seed;
+an untrained test-tiny checkpoint runs a short episode with a well-formed, reproducible result; latency and cadence
+behave as documented; bad arguments name the field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared import action_layout as al
+from shared.messages import Observation
+from training.eval import EXPERT, BatchPolicy, LockstepEvaluator, LockstepOptions, evaluate_lockstep
+from tests.training.eval_rig import CAMERA_HW, one_thread, tiny_checkpoint  # noqa: F401 (fixture)
+
+pytest.importorskip("mujoco")
+KEYS = {"seed", "score", "success", "steps", "subtasks", "wall_s"}
+
+
+def test_the_expert_solves_a_seed_through_the_runtime():
+    report = evaluate_lockstep(EXPERT, "pick_place", [100000])
+    ep = report["episodes"][0]
+    assert report["evaluator"] == "lockstep" and report["policy_id"] == "scripted_expert"
+    assert ep["success"] and ep["score"] == 10 and ep["steps"] < 330  # ends on success, before the budget
+    assert report["mean_score"] == 10.0 and report["success_rate"] == 1.0
+
+
+def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_path, one_thread):
+    ckpt = tiny_checkpoint(tmp_path / "tiny.safetensors")
+    opts = LockstepOptions(max_steps=12, latency_ticks=2)
+    with LockstepEvaluator(str(ckpt), "open_box", options=opts, device="cpu") as ev:
+        a = ev.run([100000])
+        chunks = ev.runtime.counters["chunks_accepted"]
+        b = ev.run([100000])
+    ep = a["episodes"][0]
+    assert set(ep) == KEYS and ep["seed"] == 100000 and ep["steps"] == 12
+    assert 0 <= ep["score"] <= 10 and isinstance(ep["success"], bool)
+    assert set(ep["subtasks"]) == {"open_lid", "take_out", "place"}
+    assert a["checkpoint"] == str(ckpt) and a["policy_id"] == "tiny-untrained" and a["objects"] == "seen"
+    assert a["settings"]["image_hw"] == list(CAMERA_HW) and a["settings"]["latency_ticks"] == 2
+    assert chunks >= 4  # asap with a 2-tick inference: a chunk every other tick, the first ones executed
+    strip = [{k: v for k, v in e.items() if k != "wall_s"} for e in (a["episodes"][0], b["episodes"][0])]
+    assert strip[0] == strip[1]
+
+
+def _constant_policy(calls: list):
+    def fn(batch):
+        calls.append(batch)
+        assert batch["images"]["top"].shape == (1, 48, 64, 3) and batch["q"].shape == (1, al.ACTION_DIM)
+        return np.tile(al.REST, (al.HORIZON, 1))
+    return BatchPolicy(fn, cameras=("top",), camera_hw=CAMERA_HW, input_hw=CAMERA_HW)
+
+
+@pytest.mark.parametrize("cadence, latency, want_chunks, skipped_each", [("every_k", 0, 3, 0), ("asap", 3, 4, 3)])
+def test_cadence_and_latency(cadence, latency, want_chunks, skipped_each):
+    calls: list = []
+    opts = LockstepOptions(cadence=cadence, every_k=5, latency_ticks=latency, max_steps=12)
+    with LockstepEvaluator(_constant_policy(calls), "pick_place", options=opts) as ev:
+        ev.episode(100000)
+        c = ev.runtime.counters
+    assert len(calls) == want_chunks  # every_k 5 over 12 steps: steps 0, 5, 10; asap, 3 ticks each: 0, 3, 6, 9
+    delivered = c["chunks_accepted"]  # a chunk due after the last tick is never delivered
+    assert delivered >= 2 and c["chunk_steps_skipped"] == skipped_each * delivered
+
+
+def test_bad_arguments_name_the_field():
+    with pytest.raises(ValueError, match="latency_ticks"):
+        LockstepOptions(latency_ticks=-1)
+    with pytest.raises(ValueError, match="cadence"):
+        LockstepOptions(cadence="sometimes")
+    with pytest.raises(ValueError, match="max_steps"):
+        LockstepOptions(max_steps=0)
+    with pytest.raises(ValueError, match="task: unknown 'fly'"):
+        LockstepEvaluator(EXPERT, "fly")
+    with pytest.raises(ValueError, match="objects: unknown object set"):
+        LockstepEvaluator(EXPERT, "pick_place", objects="all")
+    with pytest.raises(TypeError, match="policy: expected"):
+        LockstepEvaluator(42, "pick_place")
+    with pytest.raises(ValueError, match="actions: the policy callable must return"):
+        BatchPolicy(lambda b: np.zeros(3), cameras=("top",), camera_hw=CAMERA_HW).infer(_obs())
+
+
+def _obs() -> Observation:
+    z = np.zeros(al.ACTION_DIM, np.float32)
+    return Observation.create(robot_id="r", q=z, dq=z, last_command=z,
+                              images={"top": np.zeros((*CAMERA_HW, 3), np.uint8)})

@@ -1,0 +1,55 @@
+"""The services evaluator (router, robot_sim and inference as real processes over Zenoh) runs a short episode of
+an untrained test-tiny checkpoint; the CLI writes eval.json / eval.md, prints one JSON line last and refuses bad
+arguments with a message naming the flag."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from training.eval.__main__ import main
+from training.eval.services import ServicesEvaluator, ServicesOptions
+from tests.training.eval_rig import CAMERA_HW, one_thread, tiny_checkpoint  # noqa: F401 (fixture)
+
+pytest.importorskip("mujoco")
+
+
+def test_services_evaluator_short_episode_through_real_processes(tmp_path, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    ckpt = tiny_checkpoint(tmp_path / "tiny.safetensors")
+    opts = ServicesOptions(max_steps=30, device="cpu")
+    with ServicesEvaluator(ckpt, "pick_place", options=opts) as ev:
+        report = ev.run([100000])
+        procs = [s.proc for s in ev.services]
+    assert all(p.poll() is not None for p in procs)  # the stack is gone after the block
+    ep = report["episodes"][0]
+    assert report["evaluator"] == "services" and report["policy_id"] == "tiny-untrained"
+    assert ep["seed"] == 100000 and ep["steps"] == 30 and 0 <= ep["score"] <= 10
+    assert set(ep["subtasks"]) == {"grasp_lift", "place"}
+    assert report["settings"]["image_hw"] == list(CAMERA_HW)
+
+
+def test_cli_expert_writes_the_report_and_prints_json_last(tmp_path, capsys, one_thread):
+    assert main(["--expert", "--task", "pick_place", "--episodes", "1", "--max-steps", "20", "--objects",
+                 "unseen", "--out", str(tmp_path)]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["evaluator"] == "lockstep" and line["objects"] == "unseen" and line["episodes_n"] == 1
+    report = json.loads((tmp_path / "eval.json").read_text())
+    assert report["seeds"] == [100000] and report["episodes"][0]["steps"] == 20
+    md = (tmp_path / "eval.md").read_text()
+    assert "| 100000 |" in md and "success rate" in md and "lockstep" in md
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--expert", "--evaluator", "services"], "--expert: the scripted expert runs in the lock-step"),
+    (["--checkpoint", "/no/such.safetensors"], "--checkpoint: /no/such.safetensors does not exist"),
+    (["--expert", "--episodes", "0"], "--episodes: must be >= 1"),
+    (["--expert", "--objects", "novel"], "--objects: invalid choice"),
+    (["--expert", "--task", "fly"], "--task: invalid choice"),
+    ([], "one of the arguments --checkpoint --expert is required"),
+])
+def test_cli_bad_arguments(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2 and message in capsys.readouterr().err
