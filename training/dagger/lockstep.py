@@ -2,7 +2,11 @@
 ``RobotRuntime`` the robot_sim service runs (chunks as ``ActionChunk`` messages, teleop commands and takeover
 events through its inbox and mux, its safety layer on every command), a ``FailureDetector`` watches the task
 status, and on a failure a ``RecoveryOperator`` takes over through the teleop session (pre-alignment, eq. (20)),
-replays the recovery planned from the current state, and releases.
+replays the recovery planned from the current state, and releases. Two-phase: the operator lines up with the
+robot's command and takes over holding still; the recovery is planned from the held robot (its physics state and
+the command at t_take, tried in the shadow first) and the operator's motion continues from there, so a policy
+still moving until t_take does not shift the recovery (measured: an untrained checkpoint moving at the rate limit,
+pick_place, 0/1 recovered when planned at detection, 3/3 planned at t_take).
 
     summary = collect_dagger(policy, "open_box", range(200000, 200010), EpisodeStore("data/dagger"), DaggerConfig())
 
@@ -127,47 +131,62 @@ class LockstepEpisode:
 
     def _finished(self, budget: int) -> bool:
         step = self.runtime.episode_step
+        if step > self.max_steps + 2 * budget:  # a release that never lands (cannot happen: the mux accepts it)
+            self.result.setdefault("end", "stopped: the episode ran past every budget")
+            return True
         if self.operator is None:
             sample = task_sample(self.robot)
             if sample.success:
                 return True
             failure = self.detector.update(sample)
             if failure is not None:
-                return not self._start_recovery(failure, budget)
-            return step >= self.max_steps
-        phase = self.operator.session.phase
-        if self.result["takeover_step"] is None and step > self._engage_by:
-            self.result["end"] = f"takeover not engaged within {self.cfg.engage_timeout_s} s (phase {phase}, " \
-                                 f"{self.operator.session.last_reason or 'no reason'})"
-            return True
-        if self.result["takeover_step"] is not None and self.runtime.mode != "teleop":
+                self._start_recovery(failure)
+            return step >= self.max_steps and failure is None
+        s, engaged = self.operator.session, self.result["takeover_step"] is not None
+        if not engaged:
+            if step > self._engage_by:
+                self.result["end"] = f"takeover not engaged within {self.cfg.engage_timeout_s} s (phase {s.phase}, " \
+                                     f"{s.last_reason or 'no reason'})"
+                return True
+            return False
+        if self.runtime.mode != "teleop":
             self.result.setdefault("end", "released")
             return True
-        if step >= self._deadline and phase == "engaged":
-            self.operator.session.release()
+        if s.phase != "engaged":
+            return False
+        if not self.operator.moving:
+            if not self._plan_at_takeover(budget):
+                s.release()
+        elif step >= self._deadline:
+            s.release()
             self.result["end"] = "recovery budget spent"
-        elif self.operator.done and phase == "engaged":
-            self.operator.session.release()
-        return step >= self._deadline + 30  # a release that never lands (cannot happen: the mux always accepts)
+        elif self.operator.done:
+            s.release()
+        return False
 
-    def _start_recovery(self, failure, budget: int) -> bool:
-        """Plan from the current state; False (the episode ends) when no strategy succeeds in the shadow."""
+    def _start_recovery(self, failure) -> None:
+        """The operator lines up with the robot's command and takes over, holding still (two-phase: the plan
+        comes once the robot is held, ``_plan_at_takeover``)."""
+        self.result.update(detector_reason=failure.reason, detector_step=failure.step, detector_detail=failure.detail)
+        op_cfg = replace(self.cfg.operator, seed=self.cfg.operator.seed + self.seed)
+        self.operator = RecoveryOperator.holding(self.runtime.last_sent, self.clock, op_cfg,
+                                                 hold_s=self.cfg.engage_timeout_s + 1.0)
+        self._engage_by = self.runtime.episode_step + int(round(self.cfg.engage_timeout_s / self.cfg.runtime.control_dt))
+
+    def _plan_at_takeover(self, budget: int) -> bool:
+        """Plan from the held robot (its state, the command at t_take); False when no strategy succeeds."""
         r = self.result
-        r.update(detector_reason=failure.reason, detector_step=failure.step, detector_detail=failure.detail)
-        state = capture(self.robot, command=self.runtime.last_sent)
+        take = self.operator.session.retargeter.anchor.command
+        state = capture(self.robot, command=take)
         t = time.perf_counter()
         plan = plan_recovery(self.shadow, state, budget, self.cfg.strategies)
         r.update(plan_ok=plan.ok, plan_strategy=plan.strategy, plan_detail=plan.detail, plan_steps=len(plan.actions),
-                 plan_s=round(time.perf_counter() - t, 3))
+                 plan_s=round(time.perf_counter() - t, 3), plan_step=self.runtime.episode_step)
         if not plan.ok or len(plan.actions) == 0:
             r["end"] = "no recovery plan applies: " + plan.detail
             return False
-        op_cfg = self.cfg.operator
-        self.operator = RecoveryOperator(plan.actions, state.command, self.clock,
-                                         replace(op_cfg, seed=op_cfg.seed + self.seed))
-        step = self.runtime.episode_step
-        self._engage_by = step + int(round(self.cfg.engage_timeout_s / self.cfg.runtime.control_dt))
-        self._deadline = step + budget
+        self.operator.begin_motion(plan.actions, take)
+        self._deadline = self.runtime.episode_step + budget
         return True
 
     def _operator_tick(self, obs: Observation | None, rid: str) -> None:

@@ -9,6 +9,12 @@ the expert's joints directly would skip retargeting and the anchoring, so the co
 
     op = RecoveryOperator(plan_actions, start_command, SimClock(), OperatorConfig())
     out = op.session.step(op.source.poll())      # each control tick, as ``services.teleop.node`` does
+
+Two-phase (``RecoveryOperator.holding``): the operator first lines up with the robot and takes over holding
+still; the recovery is planned once the robot is held (from its state and the command at t_take), and
+``begin_motion`` continues the operator's stream with it. A policy that keeps moving until t_take then does not
+shift the recovery: by paper eq. (20) the robot follows the operator's motion since t_take, so the plan is
+re-expressed as a motion from the operator's still pose (``relative_to``).
 """
 
 from __future__ import annotations
@@ -78,14 +84,29 @@ def plan_trajectory(actions: np.ndarray, start_command, still_s: float, settle_s
     return ExpertTrajectory.from_actions(np.vstack([np.repeat(start, n0, 0), a, np.repeat(end, n1, 0)]), dt)
 
 
+def relative_to(traj: ExpertTrajectory, pose: tuple) -> ExpertTrajectory:
+    """``traj`` as the same motion started from ``pose`` = (positions, rotations, hands) per side (the world-frame
+    deltas of RelPose, paper eq. (7), and of eq. (20) for the hands)."""
+    pos, rot, hands = {}, {}, {}
+    for side in al.SIDES:
+        p0, r0, h0 = pose[0][side], pose[1][side], pose[2][side]
+        q, r, h = traj.positions[side], traj.rotations[side], traj.hands[side]
+        pos[side] = p0 + (q - q[0])
+        rot[side] = r @ r[0].T @ r0
+        hands[side] = np.clip(h0 + (h - h[0]), 0.0, 1.0)
+    return ExpertTrajectory(traj.dt, pos, rot, hands)
+
+
 class RecoveryOperator:
     """A ``SyntheticOperator`` on the plan and the ``TakeoverSession`` it feeds (auto-requesting: no buttons)."""
 
     def __init__(self, actions: np.ndarray, start_command, clock: SimClock, config: OperatorConfig = OperatorConfig(),
-                 session_config: SessionConfig | None = None):
+                 session_config: SessionConfig | None = None, hold_s: float | None = None):
         self.config = config
         syn = get_synthetic_config(config.synthetic)
-        self.trajectory = plan_trajectory(actions, start_command, config.still_s, config.settle_s, config.dt)
+        self.trajectory = (plan_trajectory(actions, start_command, config.still_s, config.settle_s, config.dt)
+                           if hold_s is None else plan_trajectory(np.zeros((0, al.ACTION_DIM)), start_command,
+                                                                  hold_s, 0.0, config.dt))
         self.source = SyntheticOperator(self.trajectory, syn, config.seed, clock=clock.ns, sleep=clock.sleep,
                                         operator_id=config.operator_id)
         sc = session_config or SessionConfig(operator_id=config.operator_id, auto_request=True, dt=config.dt)
@@ -93,7 +114,26 @@ class RecoveryOperator:
                                                                                           clock=clock.ns),
                                        sc, clock=clock.s)
 
+        self.clock, self.moving = clock, hold_s is None
+
+    @classmethod
+    def holding(cls, command, clock: SimClock, config: OperatorConfig = OperatorConfig(), hold_s: float = 10.0
+                ) -> "RecoveryOperator":
+        """An operator lined up with the robot's ``command``, holding still up to ``hold_s`` (to take over)."""
+        return cls(np.zeros((0, al.ACTION_DIM)), command, clock, config, hold_s=hold_s)
+
+    def begin_motion(self, actions: np.ndarray, command_take) -> None:
+        """Continue with ``actions`` (the plan from the robot's command at t_take), from the operator's still pose,
+        as a new packet stream (a fresh synthetic stream: the hygiene starts its sequence afresh)."""
+        still = {s: self.trajectory.at(s, 0.0) for s in al.SIDES}
+        plan = plan_trajectory(actions, command_take, 0.0, self.config.settle_s, self.config.dt)
+        self.trajectory = relative_to(plan, tuple({s: still[s][i] for s in al.SIDES} for i in range(3)))
+        self.source = SyntheticOperator(self.trajectory, get_synthetic_config(self.config.synthetic),
+                                        self.config.seed + 1, clock=self.clock.ns, sleep=self.clock.sleep,
+                                        operator_id=self.config.operator_id)
+        self.moving = True
+
     @property
     def done(self) -> bool:
         """Every packet of the motion has been delivered."""
-        return self.source.done
+        return self.moving and self.source.done
