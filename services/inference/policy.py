@@ -109,6 +109,13 @@ def observation_batch(obs: Observation, cameras: tuple[str, ...], input_hw: tupl
             "instruction": [obs.instruction]}
 
 
+def chunk_for(obs: Observation, actions: np.ndarray, policy_id: str) -> ActionChunk:
+    """The ActionChunk answering ``obs`` with ``actions`` (H, 24) at the control period, tagged ``policy_id``."""
+    return ActionChunk.create(source=policy_id[:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
+                              obs_stamp_ns=obs.header.stamp_ns, actions=actions, dt=CONTROL_DT,
+                              policy_id=policy_id[:256])
+
+
 class LocalModelPolicy:
     """Serves a PolicyModel in-process (thread-safe; one inference at a time)."""
 
@@ -160,10 +167,7 @@ class LocalModelPolicy:
         return np.clip(out, LOWER32, UPPER32) if self.clip_actions else out
 
     def infer(self, obs: Observation) -> ActionChunk:
-        pid = self.metadata["policy_id"]
-        return ActionChunk.create(source=pid[:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
-                                  obs_stamp_ns=obs.header.stamp_ns, actions=self.actions(obs), dt=CONTROL_DT,
-                                  policy_id=pid[:256])
+        return chunk_for(obs, self.actions(obs), self.metadata["policy_id"])
 
     def reset(self) -> None:
         """Stateless between calls: nothing to reset."""

@@ -20,22 +20,15 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from shared.action_layout import ACTION_DIM, CONTROL_DT, HORIZON
+from shared.action_layout import ACTION_DIM, HORIZON
 from shared.messages import ActionChunk, Observation
-from services.inference.policy import LOWER32, UPPER32, LocalModelPolicy, Policy, observation_batch
+from services.inference.policy import LOWER32, UPPER32, LocalModelPolicy, Policy, chunk_for, observation_batch
 from services.robot_sim.expert import Expert
 from services.robot_sim.mujoco_robot import MujocoRobot
 from training.policy import PolicyModel
 
 EXPERT = "expert"  # the policy spec of the scripted expert
 PolicySpec = str | Path | PolicyModel | Policy | Callable[[dict], Any]
-
-
-def chunk_for(obs: Observation, actions: np.ndarray, policy_id: str) -> ActionChunk:
-    """An ActionChunk answering ``obs``, as ``LocalModelPolicy.infer`` builds it."""
-    return ActionChunk.create(source=policy_id[:128], robot_id=obs.robot_id, obs_seq=obs.header.seq,
-                              obs_stamp_ns=obs.header.stamp_ns, actions=actions, dt=CONTROL_DT,
-                              policy_id=policy_id[:256])
 
 
 class BatchPolicy:
