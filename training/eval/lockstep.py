@@ -43,6 +43,7 @@ from training.eval.report import episode_record, summary
 
 _INFER = InferenceSettings.model_fields
 _ROBOT = RobotSimSettings.model_fields
+SERVE_MODES = tuple(_INFER["serve_modes"].default_factory())  # the robot modes the inference service answers
 
 
 @dataclass(frozen=True)
@@ -153,7 +154,7 @@ class LockstepEvaluator:
             self._now, self._render = k * dt, serve and bool(self.cameras)
             rt.tick()
             obs = self.sink.obs
-            if serve and obs.mode != "stopped":  # the inference service's default serve_modes
+            if serve and obs.mode in SERVE_MODES:
                 pending.append((k + 1 + o.latency_ticks, self._infer(obs)))
                 free_at, last_step = k + max(1, o.latency_ticks), obs.step
             if self.robot.task_status()["success"]:
