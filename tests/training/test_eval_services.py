@@ -21,8 +21,7 @@ def test_services_evaluator_short_episode_through_real_processes(tmp_path, monke
     opts = ServicesOptions(max_steps=30, device="cpu")
     with ServicesEvaluator(ckpt, "pick_place", options=opts) as ev:
         report = ev.run([100000])
-        procs = [s.proc for s in ev.services]
-    assert all(p.poll() is not None for p in procs)  # the stack is gone after the block
+    assert ev.exit_codes == {"inference": 0, "robot_sim": 0, "router": 0}  # all stopped cleanly on SIGTERM
     ep = report["episodes"][0]
     assert report["evaluator"] == "services" and report["policy_id"] == "tiny-untrained"
     assert ep["seed"] == 100000 and ep["steps"] == 30 and 0 <= ep["score"] <= 10

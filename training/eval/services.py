@@ -93,6 +93,7 @@ class ServicesEvaluator:
         self.checkpoint = str(checkpoint)
         self.config, self.policy_id = policy_config(checkpoint)
         self.services: list[Service] = []
+        self.exit_codes: dict[str, int] = {}  # of the stopped services (0: a clean SIGTERM shutdown)
         self.session = None
         self.keys = Keys()
 
@@ -160,7 +161,7 @@ class ServicesEvaluator:
             self.session.close()
             self.session = None
         for s in reversed(self.services):
-            s.stop()
+            self.exit_codes[s.name] = s.stop()
         self.services = []
 
     def __enter__(self) -> "ServicesEvaluator":
