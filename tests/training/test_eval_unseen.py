@@ -8,9 +8,11 @@ import itertools
 import numpy as np
 import pytest
 
+from services.robot_sim.__main__ import mujoco_robot
 from services.robot_sim.avatar import SKIN_TONES
 from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
+from services.robot_sim.settings import parse_args
 from services.robot_sim.tasks import make_task
 from services.robot_sim.tasks.object_sets import UNSEEN_COLOURS, UNSEEN_SHAPES
 from services.robot_sim.tasks.objects import body_pose
@@ -69,3 +71,11 @@ def test_bad_object_set_names_the_field():
         SimConfig(objects="novel")
     with pytest.raises(ValueError, match="objects: unknown object set"):
         make_task("open_box", objects="novel")
+
+
+def test_robot_sim_service_flag_selects_the_object_set():
+    with mujoco_robot(parse_args(["--task", "pick_place", "--objects", "unseen", "--no-render"])) as robot:
+        assert robot.config.objects == "unseen" and robot.task.objects == "unseen"
+        assert "red block" not in robot.instruction
+    with pytest.raises(SystemExit):
+        parse_args(["--objects", "novel"])
