@@ -19,6 +19,7 @@ from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.tasks import plans
 from services.robot_sim.tasks.script import ArmScript
 
+RATE_MARGIN = 0.98  # the expert stays just inside the runtime's per-tick rate limit (robot_runtime.safety)
 HAND_SLICES = {"left": al.LEFT_HAND, "right": al.RIGHT_HAND}
 ARM_SLICES = {"left": al.LEFT_ARM, "right": al.RIGHT_ARM}
 
@@ -61,7 +62,8 @@ class Expert:
         self.scene.scripts = {s: ArmScript(wps, *starts[s]) for s, wps in plans.make(robot.task.name, self.scene,
                                                                                      starts).items()}
         self.ik_failures = 0
-        self.t = 0.0
+        self.rate_scaled = 0  # ticks the plan was slowed to respect the rate limit
+        self.t = 0.0  # plan time
         self._joint_seg: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
 
     @property
@@ -69,9 +71,29 @@ class Expert:
         return all(s.done for s in self.scene.scripts.values())
 
     def act(self) -> np.ndarray:
+        """The next command, never faster than the robot runtime's safety rate limit: where the plan would move a
+        joint more than ``RATE_MARGIN * MAX_RATE * dt`` in one tick, the step is scaled down to the limit and the
+        plan's clock advances by the same fraction of a tick (the path is kept, only slowed), so what the expert
+        records is what the runtime executes."""
+        dt = self.robot.control_dt
+        t_next = self.t + dt
+        q = self._plan(t_next)
+        step = q - self.q_cmd
+        ratio = float(np.max(np.abs(step) / (RATE_MARGIN * al.MAX_RATE * dt)))
+        if ratio > 1.0:
+            q = self.q_cmd + step / ratio
+            self.t += dt / ratio
+            self.rate_scaled += 1
+        else:
+            self.t = t_next
+        self.q_cmd = al.clip(q)
+        return self.q_cmd.copy()
+
+    def _plan(self, t: float) -> np.ndarray:
+        """The plan's joint target at plan time ``t`` (palm waypoints through IK, hands interpolated)."""
         q = self.q_cmd.copy()
         for side, script in self.scene.scripts.items():
-            pose, hand = script.target(self.scene, self.t)
+            pose, hand = script.target(self.scene, t)
             index, s, wp, end_pose = script.segment
             if wp is not None and wp.joint_space:
                 seg = self._joint_seg.get(side)
@@ -86,9 +108,7 @@ class Expert:
                 self.ik_failures += int(not ok)
             q[ARM_SLICES[side]] = q_arm
             q[HAND_SLICES[side]] = np.clip(hand, 0.0, 1.0)
-        self.t += self.robot.control_dt
-        self.q_cmd = al.clip(q)
-        return self.q_cmd.copy()
+        return al.clip(q)
 
 
 def run_expert_episode(config: SimConfig, seed: int, store=None, robot: MujocoRobot | None = None,
