@@ -42,6 +42,22 @@ class Checkpoint:
     path: Path
 
 
+def save_file_atomic(tensors: dict[str, torch.Tensor], path: str | os.PathLike, metadata: dict[str, str]) -> Path:
+    """safetensors ``save_file`` to a temporary file in the same folder, renamed into place: readers never see a
+    half-written file and a kill leaves the previous one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        save_file(tensors, tmp, metadata=metadata)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def save_checkpoint(path: str | os.PathLike, model: PolicyModel, stats: NormStats | None = None,
                     extra: dict[str, Any] | None = None) -> Path:
     """Write ``model`` (with ``stats`` set into it when given) and JSON-serialisable ``extra`` to ``path``."""
@@ -50,15 +66,7 @@ def save_checkpoint(path: str | os.PathLike, model: PolicyModel, stats: NormStat
         model.set_stats(stats)
     tensors = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
     meta = {"format": FORMAT, "config": model.config.to_json(), "extra": json.dumps(extra or {}, sort_keys=True)}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        save_file(tensors, tmp, metadata=meta)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    save_file_atomic(tensors, path, meta)
     return path
 
 

@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 from safetensors import SafetensorError, safe_open
-from safetensors.torch import save_file
 
 from training.optim_state import optimizer_state, optimizer_tensors
+from training.policy.checkpoint import save_file_atomic
 from training.policy.config import PolicyConfig
 from training.train.config import TrainConfig
 
@@ -51,15 +50,7 @@ def save_train_state(path: str | os.PathLike, step: int, cfg: TrainConfig, model
     tensors |= _cpu(opt_t)
     meta = {"format": FORMAT, "step": str(int(step)), "train_config": cfg.to_json(),
             "model_config": model.config.to_json(), "opt_groups": groups, "info": json.dumps(info, sort_keys=True)}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        save_file(tensors, tmp, metadata=meta)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    save_file_atomic(tensors, path, meta)
     return path
 
 
