@@ -1,9 +1,10 @@
 """DAgger over the real loop, every part an OS process: a router, robot_sim (whose status carries the scene), a
-policy service holding the robot still, and per failure the teleop service replaying the recovery with
-``--record``. The detector fires on the status stream, the takeover is requested over teleop's HTTP API and
-engaged by the robot, the operator's motion runs, the release hands the robot back; the stored episode has
-``intervention`` True on one block of ticks, the operator's packets beside them, no command jump above the rate
-limit at the takeover. Plus: a scene captured from a robot and restored in another continues identically."""
+policy service holding the robot still, and per failure two teleop services (one takes over holding still, the
+second replays the recovery planned from the held robot, both with ``--record``). The detector fires on the
+status stream, each takeover is requested over teleop's HTTP API and engaged by the robot, the operator's motion
+runs, the release hands the robot back; the stored episode has ``intervention`` True on one block of ticks, the
+operator's packets beside them, no command jump above the rate limit in it. Plus: a scene captured from a robot
+and restored in another continues identically."""
 
 from __future__ import annotations
 
@@ -41,14 +42,15 @@ def test_the_process_loop_detects_takes_over_by_http_recovers_and_records(tmp_pa
     s = collect_over_processes(None, "hold", "pick_place", [1], store, DaggerConfig(keep_failed=True))
     r = s["results"][0]
     print({k: r.get(k) for k in ("success", "score", "detector_step", "takeover_step", "end")})
-    assert s["detector_fires"] == {"stalled": 1} and s["takeovers_engaged"] == 1 and r["takeover_requests"] >= 1
+    assert s["detector_fires"] == {"stalled": 1} and s["takeovers_engaged"] == 1 and r["takeover_requests"] >= 2
     assert r["end"] == "released" and r["release_http"] == 202 and r["score"] >= 5  # the block at least lifted
     e = store.load(r["stored_index"])
     flags = e.intervention
     k = int(np.argmax(flags))
     assert k == r["takeover_step"] > r["detector_step"] and flags[k:k + flags.sum()].all()  # one block
     assert flags.sum() == r["intervention_steps"] > 100 and not flags[-5:].any()  # handed back to the policy
-    assert r["takeover_step_ratio"] <= 1.0 + 1e-4
-    sig = load_signals(e)
-    assert sig.has_packet[flags].mean() > 0.8 and not sig.has_packet[~flags].any()
+    steps = np.abs(np.diff(e.action[k - 1:k + flags.sum()], axis=0)) / (al.MAX_RATE * al.CONTROL_DT)
+    assert steps.max() <= 1.0 + 1e-4 and r["takeover_step_ratio"] <= 1.0 + 1e-4  # incl. the hand-over A -> B
+    sig = load_signals(e)  # the packets of the recovering operator (the holding one is cut off unrecorded)
+    assert sig.has_packet[k + flags.sum() // 2:k + flags.sum()].mean() > 0.9 and not sig.has_packet[~flags].any()
     assert (e.meta["generator"], e.meta["seed"], e.meta["task"]) == ("dagger", 1, "pick_place")

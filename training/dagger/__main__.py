@@ -20,6 +20,7 @@ from services.teleop.synthetic import SYNTHETIC_CONFIGS
 from shared.episodes import EpisodeStore
 from training.dagger.config import DaggerConfig
 from training.dagger.lockstep import collect_dagger
+from training.dagger.loop import collect_over_processes
 from training.dagger.policies import drift_policy, hold_policy
 
 
@@ -63,7 +64,6 @@ def main(argv: list[str] | None = None) -> int:
     if a.loop == "lockstep":
         summary = collect_dagger(policy, a.task, seeds, store, cfg, progress=progress)
     else:
-        from training.dagger.loop import collect_over_processes  # noqa: PLC0415 (spawns the services)
         summary = collect_over_processes(a.checkpoint, a.policy, a.task, seeds, store, cfg, progress=progress)
     summary.pop("results", None)
     print(json.dumps(summary, sort_keys=True), flush=True)

@@ -50,7 +50,8 @@ def summarize(results: list[dict], skipped: list[int], wall_s: float) -> dict:
     engaged = [r for r in results if r.get("takeover_step") is not None]
     recovered = [r for r in engaged if r.get("success")]
     return {"episodes_run": len(results), "skipped_seeds": sorted(skipped),
-            "detector_fires": dict(sorted(fires.items())), "plans_failed": sum(r.get("plan_ok") is False for r in results),
+            "detector_fires": dict(sorted(fires.items())),
+            "plans_failed": sum(r.get("plan_ok") is False for r in results),
             "takeovers_engaged": len(engaged), "recoveries_succeeded": len(recovered),
             "recovery_success_rate": round(len(recovered) / len(engaged), 4) if engaged else None,
             "policy_successes": sum(bool(r.get("success")) and not r.get("detector_reason") for r in results),

@@ -171,7 +171,8 @@ class LockstepEpisode:
         op_cfg = replace(self.cfg.operator, seed=self.cfg.operator.seed + self.seed)
         self.operator = RecoveryOperator.holding(self.runtime.last_sent, self.clock, op_cfg,
                                                  hold_s=self.cfg.engage_timeout_s + 1.0)
-        self._engage_by = self.runtime.episode_step + int(round(self.cfg.engage_timeout_s / self.cfg.runtime.control_dt))
+        dt = self.cfg.runtime.control_dt
+        self._engage_by = self.runtime.episode_step + int(round(self.cfg.engage_timeout_s / dt))
 
     def _plan_at_takeover(self, budget: int) -> bool:
         """Plan from the held robot (its state, the command at t_take); False when no strategy succeeds."""

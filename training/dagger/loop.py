@@ -1,12 +1,15 @@
 """DAgger over the real loop, every part an OS process on a Zenoh router: ``robot_sim`` (``sim_service``: the
 robot_sim service whose status also carries the scene), ``inference`` (``--checkpoint``; or ``policy_service``
-with a bad policy) and, per failure, ``teleop`` (the synthetic operator replaying the recovery, ``--record``).
+with a bad policy) and, per failure, ``teleop`` twice (the synthetic operator, ``--record``).
 
 Per seed: reset over the episode API; poll the status (score, subtasks, held, scene) into the ``FailureDetector``
-while the policy drives; on a failure plan the recovery from the scene the robot reports (``plan_recovery`` in a
-local shadow simulator), write it as an expert episode, start the teleop service on it, ask for the takeover over
-its HTTP API (``POST /v1/takeover``; ``--auto-request`` re-aligns a preview the policy moved away from), wait for the
-operator's motion to be delivered, release (``POST /v1/release``), stop teleop. The episode written to the store
+while the policy drives; on a failure start teleop A on a still episode at the robot's command and ask for the
+takeover over its HTTP API (``POST /v1/takeover``: the robot judges A's preview against its command); once the
+robot is held, plan the recovery from the scene it reports (``plan_recovery`` in a local shadow simulator), write
+it as an expert episode and start teleop B on it with the same operator id (its preview is executed as the hold:
+it is anchored at the held command), cut A off, request with B, wait for B's motion to be delivered, release
+(``POST /v1/release``), stop teleop. The policy moving during teleop's start-up (~2 s) so no longer shifts the
+recovery (pick_place, drift policy, 3 seeds: 1/3 recovered planning at detection, 3/3 planning from the hold). The episode written to the store
 is the robot's observation stream of the episode (policy part + intervention part; ``intervention`` = the robot
 ran that tick in mode teleop), with the teleop recorder's operator packets matched by observation.
 """
@@ -23,7 +26,6 @@ import numpy as np
 from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.teleop.recorder import load_signals
-from shared import action_layout as al
 from shared.bus import BusSettings, Subscriber, open_session, request
 from shared.episodes import EpisodeStore
 from shared.keys import Keys
@@ -37,6 +39,11 @@ from training.dagger.recovery import plan_recovery
 from training.dagger.scene import SceneState
 
 POLL_S = 0.05
+MAX_STILL_S = 30.0  # the holding operator's still time before and after its (still) episode: 60 s in all
+
+
+def _phase(url: str) -> str:
+    return http(url + "/healthz")[1].get("takeover", {}).get("phase", "")
 
 
 class ObsLog:
@@ -92,43 +99,65 @@ class ProcessEpisode:
                            ticks_missing=int(end["tick"]) - int(reply["tick"]) - len(steps))
         return steps, self.result
 
+    def _teleop(self, index: int, still_s: float, seed: int) -> Service:
+        c, op = self.ctx, self.cfg.operator
+        return Service("services.teleop", "--robot-id", c.robot_id, "--operator-id", op.operator_id, "--port", "0",
+                       "--source", "synthetic", "--expert-store", str(c.plans.root), "--expert-episode", str(index),
+                       "--synthetic", op.synthetic, "--synthetic-seed", str(seed), "--synthetic-still-s",
+                       str(still_s), "--record", str(c.staging), env=c.env, log_dir=c.logs)
+
     def _recover(self, failure, scene: SceneState) -> None:
+        """Two-phase, as the lock-step collector: operator A lines up with the robot and takes over holding still;
+        the recovery is planned from the held robot; operator B (the same operator id: the robot stays held)
+        previews it from the held command, A is cut off (SIGKILL: no release), B's request engages, B's motion
+        runs, B releases."""
         r, c = self.result, self.ctx
         r.update(detector_reason=failure.reason, detector_step=failure.step, detector_detail=failure.detail)
-        budget = int(round(self.cfg.recovery_budget_s / self.cfg.runtime.control_dt))
-        plan = plan_recovery(c.shadow, scene, budget, self.cfg.strategies)
-        r.update(plan_ok=plan.ok, plan_strategy=plan.strategy, plan_detail=plan.detail, plan_steps=len(plan.actions))
-        if not plan.ok or not len(plan.actions):
-            r["end"] = "no recovery plan applies: " + plan.detail
-            return
-        index = c.write_plan(np.vstack([np.asarray(scene.command)[None], plan.actions]), self.task, self.seed)
-        op = self.cfg.operator
-        teleop = Service("services.teleop", "--robot-id", c.robot_id, "--operator-id", op.operator_id, "--port", "0",
-                         "--source", "synthetic", "--expert-store", str(c.plans.root), "--expert-episode",
-                         str(index), "--synthetic", op.synthetic, "--synthetic-seed", str(op.seed + self.seed),
-                         "--synthetic-still-s", str(max(op.still_s, 0.5)), "--record", str(c.staging),
-                         env=c.env, log_dir=c.logs)
+        seed = self.cfg.operator.seed + self.seed
+        hold = self._teleop(c.write_plan(np.repeat(np.asarray(scene.command)[None], 2, 0), self.task, self.seed),
+                            MAX_STILL_S, seed)
+        motion = None
         try:
-            url = teleop.wait_line("READY", 120.0).split()[1]
-            self._takeover(url, r)
+            url_a = hold.wait_line("READY", 120.0).split()[1]
+            if not self._engage(url_a, r):
+                return
+            held = SceneState.from_dict(self.status()["scene"])  # command: the one the robot holds
+            budget = int(round(self.cfg.recovery_budget_s / self.cfg.runtime.control_dt))
+            plan = plan_recovery(c.shadow, held, budget, self.cfg.strategies)
+            r.update(plan_ok=plan.ok, plan_strategy=plan.strategy, plan_detail=plan.detail,
+                     plan_steps=len(plan.actions), plan_step=held.step)
+            if not plan.ok or not len(plan.actions):
+                r["end"] = "no recovery plan applies: " + plan.detail
+                r["release_http"] = http(url_a + "/v1/release", "POST")[0]
+                return
+            index = c.write_plan(np.vstack([np.asarray(held.command)[None], plan.actions]), self.task, self.seed)
+            motion = self._teleop(index, max(self.cfg.operator.still_s, 0.5), seed + 1)
+            url_b = motion.wait_line("READY", 120.0).split()[1]
+            wait_for(lambda: _phase(url_b) == "preview", 30.0, "operator B's preview")
+            hold.proc.kill()  # no release on the way out: B takes the robot over from A's hold
+            hold.proc.wait()
+            if self._engage(url_b, r):
+                self._run_motion(url_b, r)
         finally:
-            teleop.stop(15.0)
+            hold.stop(15.0)
+            if motion is not None:
+                motion.stop(15.0)
 
-    def _takeover(self, url: str, r: dict) -> None:
+    def _engage(self, url: str, r: dict) -> bool:
         """The detector's trigger: the operator's own takeover request (HTTP), sent once it previews; the robot
         judges the preview against its command (pre-alignment) and engages or rejects (asked again)."""
-        health = lambda: http(url + "/healthz")[1].get("takeover", {})  # noqa: E731
-        phase = lambda: health().get("phase")  # noqa: E731
-        wait_for(lambda: phase() == "preview", 30.0, "the operator's preview")
-        deadline, r["takeover_requests"] = time.monotonic() + self.cfg.engage_timeout_s + 5.0, 0
-        while phase() != "engaged":
+        wait_for(lambda: _phase(url) == "preview", 30.0, "the operator's preview")
+        deadline = time.monotonic() + self.cfg.engage_timeout_s + 5.0
+        while (phase := _phase(url)) != "engaged":
             if time.monotonic() > deadline:
-                r["end"] = f"takeover not engaged: {health().get('last_reason') or 'no answer'}"
-                return
-            if phase() == "preview" and http(url + "/v1/takeover", "POST")[0] == 202:
-                r["takeover_requests"] += 1
+                r["end"] = f"takeover not engaged: {http(url + '/healthz')[1]['takeover'].get('last_reason')}"
+                return False
+            if phase == "preview" and http(url + "/v1/takeover", "POST")[0] == 202:
+                r["takeover_requests"] = r.get("takeover_requests", 0) + 1
             time.sleep(0.1)
+        return True
 
+    def _run_motion(self, url: str, r: dict) -> None:
         def delivered() -> bool:
             inp = http(url + "/healthz")[1].get("input", {})
             return inp.get("pending") == 0 and inp.get("delivered", 0) > 0
@@ -139,7 +168,7 @@ class ProcessEpisode:
         except TimeoutError:
             r["end"] = "recovery budget spent"
         r["release_http"] = http(url + "/v1/release", "POST")[0]
-        wait_for(lambda: phase() != "engaged", 10.0, "the release")
+        wait_for(lambda: _phase(url) != "engaged", 10.0, "the release")
         time.sleep(0.3)  # the robot has executed the release; its next observations are in mode policy
 
     def _steps(self, obs: list[Observation], end_tick: int) -> list[Step]:
