@@ -101,3 +101,14 @@ def test_two_process_gloo_ddp_matches_one_process(stores, tmp_path):
     init = _cli([*common, "--out", str(tmp_path / "zero"), "--until-step", "0"])
     z = _weights(Path(init["checkpoint"]))
     assert max(float((a[k].float() - z[k].float()).abs().max()) for k in a) > 1e-4
+
+
+def test_failed_demonstrations_are_left_out(stores, tmp_path):
+    write_store(tmp_path / "failed", "R", [15], source_k=4, cameras=CAMS, meta_extra={"success": False})
+    cfg = get_train_config("test-tiny-stage3").with_(steps=1, warmup_steps=0)
+    s = train_stage(cfg, [stores / "r", tmp_path / "failed"], tmp_path / "run", progress=False, device="cpu")
+    ck = load_checkpoint(s["checkpoint"])
+    assert ck.extra["frames_per_source"] == {"R": 55}
+    kept = train_stage(cfg.with_(drop_failed=False), [stores / "r", tmp_path / "failed"], tmp_path / "run2",
+                       progress=False, device="cpu")
+    assert load_checkpoint(kept["checkpoint"]).extra["frames_per_source"] == {"R": 70}

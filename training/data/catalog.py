@@ -55,6 +55,14 @@ class EpisodeCatalog:
     def __len__(self) -> int:
         return len(self.episodes)
 
+    def drop(self, predicate) -> int:
+        """Remove the episodes whose ``EpisodeRef`` matches ``predicate`` (before any is loaded); how many went."""
+        if self._cache:
+            raise RuntimeError("drop: episodes were already loaded by position; drop before loading")
+        before = len(self.episodes)
+        self.episodes = [r for r in self.episodes if not predicate(r)]
+        return before - len(self.episodes)
+
     def by_source(self) -> dict[str, list[int]]:
         """Source -> positions (into ``episodes``) of its non-empty episodes."""
         out: dict[str, list[int]] = {}

@@ -39,6 +39,7 @@ class TrainConfig:
     weight_decay: float = 1e-4
     grad_clip: float = 1.0
     ema_decay: float = 0.999  # > 0: the checkpoint ships an EMA of the weights (warmed up: min(d, (1+k)/(10+k)))
+    drop_failed: bool = True  # leave out episodes whose meta says success: false (a failed scripted demo)
     augment: bool = True  # image shift + colour jitter (training.train.augment)
     seed: int = 0
     num_workers: int = 1  # DataLoader processes decoding frames

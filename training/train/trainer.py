@@ -144,11 +144,13 @@ def train_stage(cfg: TrainConfig, data: Sequence[str | Path], out: str | Path, *
 
 def _train(cfg, data, run: Path, init, dev, d: Dist, max_minutes, until_step, progress) -> dict:
     catalog = EpisodeCatalog.open(list(data))
+    dropped = catalog.drop(lambda r: r.meta.get("success") is False) if cfg.drop_failed else 0
     rows = rank_slice(cfg.batch_size, d.rank, d.world)
     batches = StratifiedBatches(catalog, cfg.mix, cfg.batch_size, cfg.seed)  # checks the mix against the data
     model, ema, opt, start, info = _build(cfg, catalog, run, init, dev)
     net = DistributedDataParallel(model) if d.enabled else model
-    info = {**info, "data": [str(p) for p in data], "frames_per_source": catalog.frames_per_source()}
+    info = {**info, "data": [str(p) for p in data], "frames_per_source": catalog.frames_per_source(),
+            "dropped_failed_episodes": dropped}
     stop_at = cfg.steps if until_step is None else max(start, min(cfg.steps, int(until_step)))
     loader = DataLoader(Windows(catalog, cfg.slots), num_workers=cfg.num_workers, pin_memory=dev.type == "cuda",
                         batch_sampler=BatchIndexSampler(batches, start, stop_at, d.rank, d.world),
@@ -224,7 +226,8 @@ def _save(cfg: TrainConfig, run: Path, k: int, model, ema, opt, info: dict, d: D
         save_checkpoint(run / POLICY, shipped, extra={
             "trained": k > 0, "stage": cfg.stage, "step": k, "steps": cfg.steps, "train_config": cfg.name,
             "data": info["data"], "frames_per_source": info["frames_per_source"], "init": info.get("init"),
-            "wall_s": round(info.get("wall_s", 0.0), 1), "ema": ema is not None})
+            "wall_s": round(info.get("wall_s", 0.0), 1), "ema": ema is not None,
+            "dropped_failed_episodes": info.get("dropped_failed_episodes", 0)})
         if (run / METRICS).is_file():
             plot_curves(run / METRICS, run / CURVES, title=f"stage {cfg.stage} ({cfg.name})")
     barrier(d)
