@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import logging
 import os
 import signal
@@ -24,11 +25,13 @@ import time
 
 import numpy as np
 
+from services.inference.settings import default_checkpoint
 from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
 from shared.bus.settings import DEFAULT_ROUTER
 from shared.episodes import EpisodeStore
 from shared.keys import Keys
 from shared.messages import Observation, RobotStatus
+from training.policy.checkpoint import CheckpointError, read_metadata
 
 SERVICES = ("robot_sim", "inference", "alignment", "teleop")
 log = logging.getLogger("ew2d.launcher")
@@ -60,6 +63,23 @@ def service_args(name: str, expert_store: str) -> list[str]:
         return ["--source", "zenoh"]
     log.info("teleop: synthetic operator replaying %s episode 0; take over with POST /v1/takeover", expert_store)
     return ["--source", "synthetic", "--expert-store", expert_store]
+
+
+def policy_camera_env(environ: dict) -> dict[str, str]:
+    """robot_sim's image size set to the resolution the served policy was trained at (its checkpoint's
+    ``camera_hw``), unless the environment sets one; {} when inference serves no checkpoint."""
+    if "EW2D_ROBOT_IMAGE_HEIGHT" in environ or "EW2D_ROBOT_IMAGE_WIDTH" in environ:
+        return {}
+    path = environ.get("EW2D_INFER_CHECKPOINT") or default_checkpoint()
+    if not path or str(path).strip().lower() == "none":
+        return {}
+    try:
+        h, w = json.loads(read_metadata(path)["config"])["camera_hw"]
+    except (CheckpointError, KeyError, ValueError, TypeError) as e:
+        log.warning("robot_sim image size: cannot read the policy checkpoint %s (%s); keeping the default", path, e)
+        return {}
+    log.info("robot_sim renders %dx%d, the resolution of the served policy %s", h, w, path)
+    return {"EW2D_ROBOT_IMAGE_HEIGHT": str(h), "EW2D_ROBOT_IMAGE_WIDTH": str(w)}
 
 
 def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
@@ -107,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown services {sorted(unknown)}; valid: {', '.join(SERVICES)}")
 
     env = dict(os.environ, EW2D_ZENOH_MODE="client", EW2D_ZENOH_CONNECT=args.listen, EW2D_ZENOH_MULTICAST="false")
+    env |= policy_camera_env(env)
     os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
     settings, keys = BusSettings(), Keys.from_env()
     router = _start_router(args.listen)

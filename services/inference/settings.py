@@ -13,6 +13,13 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from shared.kit import CommaList, Identifier, default_instance
 
 MODES = ("idle", "policy", "teleop", "hold", "stopped")
+# the trained policy that ships with the repository (found relative to this package, not the current directory)
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "models" / "policy-default.safetensors"
+
+
+def default_checkpoint() -> Path | None:
+    """The shipped policy when the checkout has it, else None (a fresh, untrained model)."""
+    return DEFAULT_POLICY if DEFAULT_POLICY.is_file() else None
 
 
 class InferenceSettings(BaseSettings):
@@ -27,7 +34,9 @@ class InferenceSettings(BaseSettings):
     http: bool = Field(True, description="serve HTTP and the openpi websocket")
     api_key: str | None = Field(None, description="require 'Authorization: Api-Key <key>' (or Bearer) on HTTP and ws")
     # model
-    checkpoint: Path | None = Field(None, description="policy checkpoint (.safetensors); none = a fresh model")
+    checkpoint: Path | None = Field(default_factory=default_checkpoint,
+                                    description="policy checkpoint (.safetensors); default: the shipped "
+                                    "models/policy-default.safetensors when present; 'none' = a fresh model")
     checkpoint_root: Path | None = Field(None, description="runtime swaps (POST /v1/checkpoint, needs --api-key) "
                                          "may only load checkpoints under this (default: the folder of --checkpoint)")
     max_body_mb: float = Field(16.0, gt=0.0, le=1024.0, description="HTTP request bodies above this get 413")
@@ -46,6 +55,11 @@ class InferenceSettings(BaseSettings):
                                    description="robot modes that get chunks")
     max_obs_age_s: float = Field(0.0, ge=0.0, description="> 0: skip observations older than this (sender clock)")
     workers: int = Field(1, ge=1, le=16, description="zenoh inference threads")
+
+    @field_validator("checkpoint", mode="before")
+    @classmethod
+    def _none(cls, v):
+        return None if isinstance(v, str) and v.strip().lower() in ("", "none") else v
 
     @field_validator("serve_modes")
     @classmethod
