@@ -102,3 +102,4 @@ def test_status_dicts_are_read_and_a_missing_field_is_named():
         TaskSample.from_status({"step": 1, "score": 0, "success": False})
     with pytest.raises(KeyError, match="valid: open_box, pick_place"):
         detector_config("stack_cups")
+

@@ -18,6 +18,7 @@ from services.robot_sim.mujoco_robot import MujocoRobot
 from services.teleop.recorder import load_signals
 from shared import action_layout as al
 from shared.episodes import EpisodeStore
+from shared.messages import Observation
 from tests.conftest import eventually, spawn, stop, wait_line
 from training.dagger.config import DaggerConfig
 from training.dagger.lockstep import LockstepEpisode, collect_dagger, record
@@ -128,3 +129,18 @@ def test_the_store_survives_a_killed_collector_and_the_rerun_finishes_the_rest(t
         stop(rerun)
     assert set(summary["skipped_seeds"]) >= done and summary["episodes_run"] == 3 - len(summary["skipped_seeds"])
     assert sorted(store.load(i).meta["seed"] for i in store.episode_indices()) == [10, 11, 12]
+
+
+def test_bad_collector_input_names_the_field(tmp_path):
+    with pytest.raises(ValueError, match="chunk_every"):
+        DaggerConfig(chunk_every=0)
+    with pytest.raises(ValueError, match="strategies"):
+        DaggerConfig(strategies=("pray",))
+    with pytest.raises(TypeError, match="policy"):
+        as_chunk_fn(42)
+    infer, _ = as_chunk_fn(lambda obs: np.zeros((5, 3)))
+    obs = Observation.create(robot_id="r0", q=np.zeros(24), dq=np.zeros(24), last_command=np.zeros(24))
+    with pytest.raises(ValueError, match=r"policy: expected finite \(T, 24\)"):
+        infer(obs)
+    with pytest.raises(KeyError, match="valid: open_box, pick_place"):
+        collect_dagger(hold_policy, "stack_cups", [1], EpisodeStore(tmp_path / "s"))
