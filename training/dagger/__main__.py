@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from dataclasses import replace
 
 from services.robot_sim.tasks import task_names
@@ -40,6 +41,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--render", action="store_true", help="cameras in observations and episodes (on with "
                                                           "--checkpoint: the policy looks)")
     p.add_argument("--device", default="auto")
+    p.add_argument("--work", help="--loop processes: keep the services' logs, plans and teleop recordings here")
     a = p.parse_args(argv)
     if a.episodes < 1:
         p.error(f"--episodes: must be >= 1, got {a.episodes}")
@@ -64,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.loop == "lockstep":
         summary = collect_dagger(policy, a.task, seeds, store, cfg, progress=progress)
     else:
-        summary = collect_over_processes(a.checkpoint, a.policy, a.task, seeds, store, cfg, progress=progress)
+        summary = collect_over_processes(a.checkpoint, a.policy, a.task, seeds, store, cfg, progress=progress,
+                                         work_dir=Path(a.work) if a.work else None)
     summary.pop("results", None)
     print(json.dumps(summary, sort_keys=True), flush=True)
     return 0

@@ -16,6 +16,7 @@ ran that tick in mode teleop), with the teleop recorder's operator packets match
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import threading
 import time
@@ -217,11 +218,13 @@ class Loop:
 
 
 def collect_over_processes(checkpoint, bad_policy: str | None, task: str, seeds, store: EpisodeStore,
-                           config: DaggerConfig = DaggerConfig(), progress=None) -> dict:
+                           config: DaggerConfig = DaggerConfig(), progress=None, work_dir: Path | None = None) -> dict:
+    """One episode per seed over the process loop; ``work_dir`` keeps the services' logs, the recovery plans and
+    the teleop recordings (default: a temporary folder, removed at the end)."""
     seen = done_seeds(store, task)
     todo, skipped = [int(s) for s in seeds if int(s) not in seen], [int(s) for s in seeds if int(s) in seen]
     results, t0 = [], time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="dagger-loop-") as work:
+    with (contextlib.nullcontext(str(work_dir)) if work_dir else tempfile.TemporaryDirectory(prefix="dagger-")) as work:
         c = Loop(config, Path(work))
         cams = ("--camera-hz", "10") if config.render else ("--no-render", "--camera-hz", "0")
         policy = (("services.inference", "--checkpoint", str(checkpoint), "--port", "0", "--device",
