@@ -1,7 +1,7 @@
 """Local launcher: the full loop without docker -- an embedded zenoh router plus every service, as OS processes.
 
     python -m services.launcher [--duration S] [--until-chunks N] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
-                                [--expert-store DIR]
+                                [--expert-store DIR] [--episodes N [--seed-base S]]
 
 Services whose package has no ``__main__`` yet are reported and skipped. teleop runs the synthetic operator (an
 expert episode of ``--expert-store``, default ``EW2D_TELEOP_EXPERT_STORE``, replayed as a tracked person; it
@@ -31,6 +31,7 @@ from shared.bus.settings import DEFAULT_ROUTER
 from shared.episodes import EpisodeStore
 from shared.keys import Keys
 from shared.messages import Observation, RobotStatus
+from training.eval.services import drive_episode
 from training.policy.checkpoint import CheckpointError, read_metadata
 
 SERVICES = ("robot_sim", "inference", "alignment", "teleop")
@@ -82,6 +83,46 @@ def policy_camera_env(environ: dict) -> dict[str, str]:
     return {"EW2D_ROBOT_IMAGE_HEIGHT": str(h), "EW2D_ROBOT_IMAGE_WIDTH": str(w)}
 
 
+class EpisodeRunner:
+    """``--episodes``: once a robot is driven by the policy, runs the seeded episodes one after another over its
+    episode queryable (in a thread), logs each one's score and success, and sets ``stop`` when all are done."""
+
+    def __init__(self, session, keys: Keys, n: int, seed_base: int, stop: threading.Event,
+                 max_steps: int | None = None):
+        self.session, self.keys, self.n, self.seed_base, self.stop = session, keys, n, seed_base, stop
+        self.max_steps = max_steps
+        self.task = os.environ.get("EW2D_ROBOT_TASK", "open_box")
+        self.results: list[dict] = []
+        self.finished = False
+        self._thread: threading.Thread | None = None
+
+    def poll(self, statuses: dict[str, RobotStatus]) -> None:
+        if self._thread is None:
+            robot = next((r for r, st in statuses.items() if st.mode == "policy"), None)
+            if robot is not None:
+                self._thread = threading.Thread(target=self._run, args=(robot,), daemon=True, name="episodes")
+                self._thread.start()
+
+    def _run(self, robot: str) -> None:
+        try:
+            for i in range(self.n):
+                if self.stop.is_set():
+                    return
+                r = drive_episode(self.session, self.keys, robot, self.task, self.seed_base + i,
+                                  max_steps=self.max_steps)
+                self.results.append(r)
+                log.info("episode %d/%d (%s, seed %d): score %d/10, success %s, %d steps", i + 1, self.n,
+                         self.task, r["seed"], r["score"], "yes" if r["success"] else "no", r["steps"])
+            n_ok = sum(r["success"] for r in self.results)
+            mean = sum(r["score"] for r in self.results) / max(1, len(self.results))
+            log.info("episodes: %d/%d succeeded, mean score %.2f", n_ok, self.n, mean)
+            self.finished = True
+        except Exception as e:  # noqa: BLE001 - reported, and the loop stops with exit 1
+            log.error("episodes stopped: %s", e)
+        finally:
+            self.stop.set()
+
+
 def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
     """Send one Observation from one session to another through the router; returns the latency in ms."""
     got = threading.Event()
@@ -119,7 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--until-chunks", type=int, default=0,
                     help="stop (exit 0) once a robot has accepted this many policy chunks; with --duration as the "
                          "deadline, exit 1 if none did by then (0: off)")
+    ap.add_argument("--episodes", type=int, default=0,
+                    help="run this many seeded episodes of the task once the policy drives the robot, print each "
+                         "one's score and success, then stop (0: off)")
+    ap.add_argument("--seed-base", type=int, default=100_000, help="--episodes: seeds seed-base, seed-base+1, ...")
+    ap.add_argument("--max-steps", type=int, default=None, help="--episodes: step budget (default: the task's)")
     args = ap.parse_args(argv)
+    if args.episodes < 0:
+        ap.error("--episodes must be >= 0")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
     unknown = set(wanted) - set(SERVICES)
@@ -152,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
                                     lambda m, k: statuses.__setitem__(m.robot_id, m))
             t0 = last_report = time.monotonic()
             reached = False
+            episodes = EpisodeRunner(session, keys, args.episodes, args.seed_base, stop,
+                                                                     args.max_steps) if args.episodes else None
             while not stop.is_set() and (args.duration <= 0 or time.monotonic() - t0 < args.duration):
                 for name, proc in children.items():
                     if proc.poll() is not None:
@@ -159,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
                         stop.set()
                 done = [st for st in list(statuses.values())
                         if args.until_chunks and st.counters.get("chunks_accepted", 0) >= args.until_chunks]
+                if episodes is not None:
+                    episodes.poll(statuses)
                 if done or time.monotonic() - last_report >= args.report_every:
                     last_report = time.monotonic()
                     for status in list(statuses.values()):
@@ -172,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
             status_sub.close()
             watcher.undeclare()
         failed = [n for n, p in children.items() if p.poll() not in (None, 0)]
+        if episodes is not None and not episodes.finished:
+            log.error("stopped after %d of %d episodes", len(episodes.results), args.episodes)
+            return 1
         if args.until_chunks and not reached:
             log.error("no robot accepted %d chunks before the deadline", args.until_chunks)
             return 1

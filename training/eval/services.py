@@ -82,6 +82,26 @@ def score_by(status: dict, max_steps: int) -> dict:
             "subtasks": done}
 
 
+def drive_episode(session, keys: Keys, robot_id: str, task: str, seed: int, *, max_steps: int | None = None,
+                  alive=()) -> dict:
+    """One episode over a running robot's episode queryable: ``reset`` (task, seed), then ``status`` polled until
+    success or the step budget; the episode record (score by the budget's step, success, steps, wall time).
+    ``alive``: services whose death ends the wait with an error naming them."""
+    t0 = time.perf_counter()
+    key = keys.robot_episode(robot_id)
+    rep = request(session, key, {"op": "reset", "task": task, "seed": int(seed)}, timeout=30.0)
+    budget = max_steps or int(rep["reset"]["max_steps"])
+
+    def ended() -> dict | None:
+        st = request(session, key, {"op": "status"}, timeout=10.0)
+        return st if st["success"] or st["step"] >= budget else None
+
+    status = wait_for(ended, budget * 0.2 + 60.0, f"episode seed {seed} to end", alive=alive)
+    final = score_by(status, budget)
+    steps = max(status.get("done_step", {}).values(), default=0) if final["success"] else budget
+    return episode_record(seed, final, min(steps, int(status["step"])), time.perf_counter() - t0)
+
+
 class ServicesEvaluator:
     """``with ServicesEvaluator(ckpt, "open_box") as ev: ev.run(seeds)`` -- starts the stack on enter."""
 
@@ -131,19 +151,8 @@ class ServicesEvaluator:
 
     # ---- episodes
     def episode(self, seed: int) -> dict:
-        t0 = time.perf_counter()
-        rep = request(self.session, self.keys.robot_episode(ROBOT_ID),
-                      {"op": "reset", "task": self.task, "seed": int(seed)}, timeout=30.0)
-        max_steps = self.options.max_steps or int(rep["reset"]["max_steps"])
-
-        def ended() -> dict | None:
-            st = self._status()
-            return st if st["success"] or st["step"] >= max_steps else None
-
-        status = wait_for(ended, max_steps * 0.2 + 60.0, f"episode seed {seed} to end", alive=self.services)
-        final = score_by(status, max_steps)
-        steps = max(status.get("done_step", {}).values(), default=0) if final["success"] else max_steps
-        return episode_record(seed, final, min(steps, int(status["step"])), time.perf_counter() - t0)
+        return drive_episode(self.session, self.keys, ROBOT_ID, self.task, seed, max_steps=self.options.max_steps,
+                             alive=self.services)
 
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw)}
