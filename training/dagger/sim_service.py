@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 
-from services.robot_sim.__main__ import main as robot_sim_main
+from services.robot_sim.__main__ import main as robot_sim_main, mujoco_robot
 from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.settings import RobotSimSettings
@@ -27,13 +27,11 @@ class SceneReportingRobot(MujocoRobot):
 
 
 def scene_robot(settings: RobotSimSettings) -> SceneReportingRobot:
-    """The robot_sim backend as ``services.robot_sim.__main__.mujoco_robot`` configures it, reporting its scene."""
-    extra = {} if settings.physics_dt is None else {"physics_dt": settings.physics_dt}
-    cfg = SimConfig(robot_id=settings.robot_id, task=settings.task, seed=settings.seed,
-                    image_hw=(settings.image_height, settings.image_width), cameras=tuple(settings.cameras),
-                    control_dt=settings.control_dt, render=settings.render and settings.camera_hz > 0,
-                    gl_backend=settings.gl_backend, **extra)
-    return SceneReportingRobot(cfg)
+    """The robot_sim backend exactly as ``services.robot_sim.__main__.mujoco_robot`` configures it (its SimConfig
+    is taken from the robot that function builds, so a new setting reaches this one too), reporting its scene."""
+    with mujoco_robot(settings) as plain:
+        config: SimConfig = plain.config
+    return SceneReportingRobot(config)
 
 
 if __name__ == "__main__":
