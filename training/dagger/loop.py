@@ -35,7 +35,8 @@ from training.dagger.config import DaggerConfig
 from training.dagger.detector import FailureDetector, TaskSample
 from training.dagger.ledger import append_attempt, done_seeds, summarize
 from training.dagger.lockstep import Step, record, takeover_step_ratio
-from training.dagger.procs import Service, bus_env, free_port, http, wait_for
+from training.dagger.procs import http
+from training.processes import Service, bus_env, free_port, wait_for
 from training.dagger.recovery import plan_recovery
 from training.dagger.scene import SceneState
 

@@ -14,7 +14,6 @@ unlike lock-step the result depends on the machine and is not bit-reproducible.
 from __future__ import annotations
 
 import json
-import socket
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ from shared.keys import Keys
 from services.inference.settings import InferenceSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
-from training.eval.processes import Service, wait_for
+from training.processes import Service, free_port, wait_for
 from training.eval.report import episode_record, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
@@ -51,12 +50,6 @@ class ServicesOptions:
         if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
                                            or self.max_steps < 1):
             raise ValueError(f"max_steps: must be a positive integer or None, got {self.max_steps!r}")
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def policy_config(checkpoint: str | Path) -> tuple[PolicyConfig, str]:
@@ -124,16 +117,17 @@ class ServicesEvaluator:
         env = {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": endpoint, "EW2D_ZENOH_MULTICAST": "false"}
         h, w = self.config.camera_hw
         try:
-            router = Service("router", "shared.bus", "--listen", endpoint)
+            router = Service("shared.bus", "--listen", endpoint, name="router")
             self.services.append(router)
             router.wait_line("READY", o.startup_timeout_s)
-            robot = Service("robot_sim", "services.robot_sim", "--robot-id", ROBOT_ID, "--task", self.task,
+            robot = Service("services.robot_sim", "--robot-id", ROBOT_ID, "--task", self.task,
                             "--objects", self.objects, "--image-height", str(h), "--image-width", str(w),
                             "--cameras", ",".join(self.config.cameras), "--camera-hz", str(o.camera_hz),
-                            "--no-http", env=env)
-            infer = Service("inference", "services.inference", "--checkpoint", self.checkpoint, "--no-http",
+                            "--no-http", env=env, name="robot_sim")
+            infer = Service("services.inference", "--checkpoint", self.checkpoint, "--no-http",
                             "--instance", INSTANCE, "--cadence", o.cadence, "--every-k", str(o.every_k),
-                            "--device", o.device, "--torch-threads", str(o.torch_threads), env=env)
+                            "--device", o.device, "--torch-threads", str(o.torch_threads), env=env,
+                            name="inference")
             self.services += [robot, infer]
             robot.wait_line("READY", o.startup_timeout_s)
             infer.wait_line("READY", o.startup_timeout_s)
