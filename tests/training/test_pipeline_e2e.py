@@ -34,12 +34,16 @@ def data_root(tmp_path_factory):
 def test_all_stages_then_served_by_the_inference_service(data_root, tmp_path):
     cfg = get_pipeline_config("test")
     out = tmp_path / "run"
-    steps = ["stage1", "align", "stage2", "dagger", "stage3", "eval"]
+    steps = ["stage1", "geoformer", "align", "stage2", "dagger", "stage3", "eval"]
     result = run_pipeline(cfg, "open_box", data_root, out, steps=steps, device="cpu", progress=False,
                           log=lambda _: None)
     assert result["done"] and list(result["steps"]) == steps
-    # alignment wrote every HT episode, frames changed, nothing else did
-    aligned = EpisodeStore(data_stores(data_root, "open_box")["HT_aligned"], create=False)
+    # GeoFormer was trained on this task's unpaired HT-ego / R frames (held out by episode), then frozen
+    geo = result["steps"]["geoformer"]
+    assert geo["frames"]["ego"][0] > 0 and geo["frames"]["robot"][1] > 0 and geo["iterations"] == 2
+    # alignment with it wrote every HT episode into the store named after the model; frames changed, nothing else
+    assert result["steps"]["align"]["store"] == str(data_stores(data_root, "open_box", geo["checkpoint"])["HT_aligned"])
+    aligned = EpisodeStore(result["steps"]["align"]["store"], create=False)
     assert len(aligned.episode_indices()) == 2
     raw = Episode(data_stores(data_root, "open_box")["HT"] / "episodes" / "episode_000000")
     al = Episode(aligned.episodes_dir / "episode_000000")

@@ -38,7 +38,9 @@ def slug(row: str) -> str:
 
 
 def _row_steps(spec: dict) -> list[str]:
-    steps = (["stage1"] if spec["stage1"] else []) + ["stage2"]
+    steps = (["stage1"] if spec["stage1"] else [])
+    steps += ["geoformer", "align"] if "HT_aligned" in spec["stage2"] else []
+    steps += ["stage2"]
     return steps + (["dagger"] if spec["dagger"] else []) + ["stage3", "eval"]
 
 

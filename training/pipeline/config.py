@@ -26,6 +26,10 @@ class PipelineConfig:
     image_hw: tuple[int, int] = (96, 128)
     generate_workers: int = 1
     max_eval_steps: int | None = None  # None: each task's own limit
+    # stage 2's GeoFormer: None aligns with the shipped model (trained on MuJoCo scene pools); a recipe name of
+    # training.geoformer.config trains one on this task's unpaired HT-ego / R frames first (the "geoformer" step)
+    geoformer_config: str | None = None
+    geoformer_iterations: int = 300
 
     def __post_init__(self):
         for name in ("stage1", "stage2", "stage3"):
@@ -47,10 +51,11 @@ _CONFIGS = {c.name: c for c in (
     PipelineConfig(name="cpu"),
     PipelineConfig(name="paper", stage1="paper-stage1", stage2="paper-stage2", stage3="paper-stage3",
                    episodes={"HB": 20_000, "HT": 1000, "G": 1000, "R": 100}, dagger_episodes=10,
-                   eval_episodes=30, image_hw=(224, 288), generate_workers=16),
+                   eval_episodes=30, image_hw=(224, 288), generate_workers=16, geoformer_config="default",
+                   geoformer_iterations=5000),
     PipelineConfig(name="test", stage1="test-tiny-stage1", stage2="test-tiny-stage2", stage3="test-tiny-stage3",
                    episodes={"HB": 1, "HT": 1, "G": 1, "R": 1}, dagger_episodes=1, eval_episodes=1,
-                   image_hw=(48, 64), max_eval_steps=40),
+                   image_hw=(48, 64), max_eval_steps=40, geoformer_config="tiny-default", geoformer_iterations=2),
 )}
 
 

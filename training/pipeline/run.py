@@ -6,7 +6,8 @@ Layout (``data_root`` shared between runs, ``out`` per run):
 
     data_root/hb                      broad ego (HB), every task family         training.data.generate
     data_root/<task>/{ht,g,r}         task ego, glove, robot demonstrations     training.data.generate
-    data_root/<task>/ht_aligned       HT with every ego frame GeoFormer-aligned training.geoformer.align_dataset
+    data_root/<task>/ht_aligned_<model digest>  HT, every ego frame aligned   training.geoformer.align_dataset
+    out/geoformer                     GeoFormer trained on unpaired HT-ego / R frames     training.geoformer.train
     out/stage1, out/stage2, out/stage3  training runs (policy.safetensors, metrics, loss.png)   training.train
     out/dagger                        intervention-tagged recoveries of the stage-2 policy      training.dagger
     out/eval                          lock-step rollouts of the final policy                    training.eval
@@ -27,19 +28,25 @@ from training.data.generate.shards import run_shard
 from training.data.generate.sources import BROAD, GenConfig
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep
 from training.eval.report import eval_seeds, write_report
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, file_digest
 from training.geoformer.align_dataset import main as align_main
 from training.pipeline.config import PipelineConfig
+from training.pipeline.geoformer_step import train_geoformer
 from training.train.config import get_train_config
 from training.train.trainer import POLICY, train_stage
 
-STEPS = ("data", "stage1", "align", "stage2", "dagger", "stage3", "eval")
+STEPS = ("data", "stage1", "geoformer", "align", "stage2", "dagger", "stage3", "eval")
 DAGGER_SEED_BASE = 200_000
 
 
-def data_stores(data_root: str | Path, task: str) -> dict[str, Path]:
+def data_stores(data_root: str | Path, task: str, geoformer: str | Path | None = None) -> dict[str, Path]:
+    """The stores of ``task`` under ``data_root``; HT_aligned is per GeoFormer model (its digest in the name), so
+    runs aligning with different models never mix their frames in one store."""
     root = Path(data_root)
+    model = Path(geoformer) if geoformer else DEFAULT_CHECKPOINT
+    digest = file_digest(model)[1][:12] if model.is_file() else "missing-model"
     return {"HB": root / "hb", "HT": root / task / "ht", "G": root / task / "g", "R": root / task / "r",
-            "HT_aligned": root / task / "ht_aligned"}
+            "HT_aligned": root / task / f"ht_aligned_{digest}"}
 
 
 def generate_data(cfg: PipelineConfig, task: str, stores: dict[str, Path], progress: bool) -> dict:
@@ -56,9 +63,8 @@ def generate_data(cfg: PipelineConfig, task: str, stores: dict[str, Path], progr
 
 def align_ht(stores: dict[str, Path], geoformer: str | None, device: str) -> dict:
     """GeoFormer-align every HT ego frame into ``HT_aligned`` (resumable; the frozen model of ``geoformer``)."""
-    argv = [str(stores["HT"]), str(stores["HT_aligned"]), "--device", device]
-    if geoformer:
-        argv += ["--checkpoint", geoformer]
+    argv = [str(stores["HT"]), str(stores["HT_aligned"]), "--device", device,
+            "--checkpoint", str(geoformer or DEFAULT_CHECKPOINT)]
     code = align_main(argv)
     if code != 0:
         raise RuntimeError(f"align_dataset exited with {code}")
@@ -90,7 +96,7 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
     bad = [s for s in stage2_sources if s not in ("HT", "HT_aligned", "G", "R")]
     if bad or not stage2_sources:
         raise ValueError(f"stage2_sources: unknown {bad}; valid: HT, HT_aligned, G, R")
-    out, stores = Path(out), data_stores(data_root, task)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     record_file = out / "pipeline.json"
     record = json.loads(record_file.read_text()) if record_file.is_file() else {"task": task, "steps": {}}
@@ -105,8 +111,21 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
     ckpt = {n: out / n / POLICY for n in ("stage1", "stage2", "stage3")}
     for step in (s for s in STEPS if s in steps):
         t0 = time.monotonic()
+        trained = out / "geoformer" / "done.json"
+        if geoformer is None and trained.is_file():  # this run's own GeoFormer, frozen after its step
+            geoformer = json.loads(trained.read_text())["checkpoint"]
+        stores = data_stores(data_root, task, geoformer)
         if step == "data":
             result = generate_data(cfg, task, stores, progress)
+        elif step == "geoformer":
+            if trained.is_file():
+                result = json.loads(trained.read_text())
+            elif cfg.geoformer_config is None or geoformer:
+                result = {"skipped": f"aligning with {geoformer or 'the shipped model'}"}
+            else:
+                result = train_geoformer(stores["HT"], stores["R"], task, out / "geoformer", cfg.geoformer_config,
+                                         cfg.geoformer_iterations, device=device)
+                geoformer = result["checkpoint"]
         elif step == "align":
             result = align_ht(stores, geoformer, device)
         elif step in ("stage1", "stage2", "stage3"):
