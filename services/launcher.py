@@ -1,13 +1,21 @@
 """Local launcher: the full loop without docker -- an embedded zenoh router plus every service, as OS processes.
 
     python -m services.launcher [--duration S] [--until-chunks N] [--only robot_sim,inference] [--listen tcp/127.0.0.1:7447]
-                                [--expert-store DIR] [--episodes N [--seed-base S]]
+                                [--expert-store DIR] [--episodes N [--seed-base S] [--max-steps K]]
+                                [--report DIR] [--rerun FILE.rrd] [--max-restarts N]
 
 Services whose package has no ``__main__`` yet are reported and skipped. teleop runs the synthetic operator (an
 expert episode of ``--expert-store``, default ``EW2D_TELEOP_EXPERT_STORE``, replayed as a tracked person; it
 previews, and takes over on ``POST http://127.0.0.1:8030/v1/takeover``) when that store holds an episode, else the
 zenoh source (OperatorInput on the bus); an ``EW2D_TELEOP_SOURCE`` in the environment wins over both. Every child
-gets the same bus settings (``EW2D_ZENOH_*``) pointing at the router. Ctrl-C (or --duration) stops everything.
+gets the same bus settings (``EW2D_ZENOH_*``) pointing at the router.
+
+Supervision (``services.supervisor``): a service that dies is logged with its exit code and restarted with
+exponential backoff (0.5 s doubling to 10 s, reset once it stayed up 30 s); ``--max-restarts`` crashes in a row
+give it up and stop the loop (exit 1). ``--report DIR`` writes the run report when the run ends
+(``services.report``: episodes, latency, frames, ego alignment, takeover, restarts); ``--rerun FILE.rrd`` records
+a Rerun live view (``services.live_view``). Ctrl-C / SIGTERM (or --duration) stop everything, nothing restarts
+during the shutdown, and the report is still written.
 """
 
 from __future__ import annotations
@@ -26,12 +34,15 @@ import time
 import numpy as np
 
 from services.inference.settings import default_checkpoint
+from services.live_view import LiveView, LiveViewUnavailable, check_available
+from services.loop_episodes import EpisodeRunner
+from services.report.run import ReportRun
+from services.supervisor import Supervisor
 from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
 from shared.bus.settings import DEFAULT_ROUTER
 from shared.episodes import EpisodeStore
 from shared.keys import Keys
 from shared.messages import Observation, RobotStatus
-from training.eval.services import drive_episode
 from training.policy.checkpoint import CheckpointError, read_metadata
 
 SERVICES = ("robot_sim", "inference", "alignment", "teleop")
@@ -83,46 +94,6 @@ def policy_camera_env(environ: dict) -> dict[str, str]:
     return {"EW2D_ROBOT_IMAGE_HEIGHT": str(h), "EW2D_ROBOT_IMAGE_WIDTH": str(w)}
 
 
-class EpisodeRunner:
-    """``--episodes``: once a robot is driven by the policy, runs the seeded episodes one after another over its
-    episode queryable (in a thread), logs each one's score and success, and sets ``stop`` when all are done."""
-
-    def __init__(self, session, keys: Keys, n: int, seed_base: int, stop: threading.Event,
-                 max_steps: int | None = None):
-        self.session, self.keys, self.n, self.seed_base, self.stop = session, keys, n, seed_base, stop
-        self.max_steps = max_steps
-        self.task = os.environ.get("EW2D_ROBOT_TASK", "open_box")
-        self.results: list[dict] = []
-        self.finished = False
-        self._thread: threading.Thread | None = None
-
-    def poll(self, statuses: dict[str, RobotStatus]) -> None:
-        if self._thread is None:
-            robot = next((r for r, st in statuses.items() if st.mode == "policy"), None)
-            if robot is not None:
-                self._thread = threading.Thread(target=self._run, args=(robot,), daemon=True, name="episodes")
-                self._thread.start()
-
-    def _run(self, robot: str) -> None:
-        try:
-            for i in range(self.n):
-                if self.stop.is_set():
-                    return
-                r = drive_episode(self.session, self.keys, robot, self.task, self.seed_base + i,
-                                  max_steps=self.max_steps)
-                self.results.append(r)
-                log.info("episode %d/%d (%s, seed %d): score %d/10, success %s, %d steps", i + 1, self.n,
-                         self.task, r["seed"], r["score"], "yes" if r["success"] else "no", r["steps"])
-            n_ok = sum(r["success"] for r in self.results)
-            mean = sum(r["score"] for r in self.results) / max(1, len(self.results))
-            log.info("episodes: %d/%d succeeded, mean score %.2f", n_ok, self.n, mean)
-            self.finished = True
-        except Exception as e:  # noqa: BLE001 - reported, and the loop stops with exit 1
-            log.error("episodes stopped: %s", e)
-        finally:
-            self.stop.set()
-
-
 def bus_self_check(settings: BusSettings, keys: Keys, timeout: float = 5.0) -> float:
     """Send one Observation from one session to another through the router; returns the latency in ms."""
     got = threading.Event()
@@ -149,7 +120,7 @@ def summarize(status: RobotStatus) -> str:
             f"safety={','.join(flags) or 'ok'} | {counters}")
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
     ap.add_argument("--only", default="", help="comma-separated subset of " + ",".join(SERVICES) + " ('none': router only)")
@@ -165,48 +136,102 @@ def main(argv: list[str] | None = None) -> int:
                          "one's score and success, then stop (0: off)")
     ap.add_argument("--seed-base", type=int, default=100_000, help="--episodes: seeds seed-base, seed-base+1, ...")
     ap.add_argument("--max-steps", type=int, default=None, help="--episodes: step budget (default: the task's)")
+    ap.add_argument("--report", default="", help="write the run report (report.md, PNGs, report.json) into this "
+                    "folder when the run ends; with --episodes it also performs one scripted takeover and aligns "
+                    "an ego frame ('': no report)")
+    ap.add_argument("--takeover-hold", type=float, default=3.0, help="--report: seconds the scripted takeover holds")
+    ap.add_argument("--rerun", default="", help="record cameras, commands, chunks and takeover events to this "
+                    "Rerun .rrd file (needs rerun-sdk)")
+    ap.add_argument("--max-restarts", type=int, default=8,
+                    help="crashes in a row (each up < 30 s) after which a service is given up and the loop stops")
     args = ap.parse_args(argv)
     if args.episodes < 0:
         ap.error("--episodes must be >= 0")
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
-    unknown = set(wanted) - set(SERVICES)
+    if args.max_restarts < 1:
+        ap.error("--max-restarts must be >= 1")
+    if args.rerun:
+        try:
+            check_available()
+        except LiveViewUnavailable as e:
+            ap.error(str(e))
+    args.wanted = [s for s in (args.only.split(",") if args.only else SERVICES) if s and s != "none"]
+    unknown = set(args.wanted) - set(SERVICES)
     if unknown:
         ap.error(f"unknown services {sorted(unknown)}; valid: {', '.join(SERVICES)}")
+    return args
 
+
+class Signals:
+    """SIGTERM / SIGINT set ``stop`` and remember which one came."""
+
+    def __init__(self, stop: threading.Event):
+        self.stop, self.received = stop, ""
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._on)
+
+    def _on(self, signum, _frame) -> None:
+        self.received = signal.Signals(signum).name
+        self.stop.set()
+
+
+def finale_for(report: ReportRun, sup: Supervisor, teleop_args: list[str], stop: threading.Event, hold_s: float):
+    """The ``after`` of the episodes: the report's scripted takeover (synthetic operator only) and ego frame."""
+    def run(robot: str, results: list[dict]) -> None:
+        teleop = sup.children.get("teleop")
+        synthetic = "synthetic" in teleop_args or os.environ.get("EW2D_TELEOP_SOURCE") == "synthetic"
+        why = ("teleop is not running" if teleop is None else "teleop has no URL (no READY line)" if not teleop.url
+               else "no expert store for teleop's synthetic operator (--expert-store / EW2D_TELEOP_EXPERT_STORE); "
+                    "teleop listens for OperatorInput on the bus" if not synthetic else "")
+        align = sup.children.get("alignment")
+        report.finale(robot, results, teleop_url=None if why else teleop.url, teleop_why=why,
+                      align_url=align.url if align is not None and align.url else None, stop=stop, hold_s=hold_s)
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     env = dict(os.environ, EW2D_ZENOH_MODE="client", EW2D_ZENOH_CONNECT=args.listen, EW2D_ZENOH_MULTICAST="false")
     env |= policy_camera_env(env)
+    if args.report or args.rerun:  # a status every control tick: the latency's command time (report/latency.py)
+        env.setdefault("EW2D_ROBOT_STATUS_HZ", env.get("EW2D_ROBOT_CONTROL_HZ", "30"))
     os.environ.update({k: env[k] for k in ("EW2D_ZENOH_MODE", "EW2D_ZENOH_CONNECT", "EW2D_ZENOH_MULTICAST")})
     settings, keys = BusSettings(), Keys.from_env()
     router = _start_router(args.listen)
     log.info("embedded router up on %s", args.listen)
-    children: dict[str, subprocess.Popen] = {}
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *a: stop.set())
-    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    signals, sup = Signals(stop), Supervisor(max_crashes=args.max_restarts)
+    stopped_by, code, report, live, episodes = "--duration", 0, None, None, None
     try:
         log.info("bus self-check: message through the router in %.1f ms", bus_self_check(settings, keys))
-        for name in wanted:
-            if importlib.util.find_spec(f"services.{name}.__main__") is None:
-                log.warning("service %s is not implemented yet: skipped", name)
-                continue
-            children[name] = subprocess.Popen([sys.executable, "-m", f"services.{name}",
-                                               *service_args(name, args.expert_store)], env=env)
-            log.info("started %s (pid %d)", name, children[name].pid)
         with open_session(settings) as session:
+            task = env.get("EW2D_ROBOT_TASK", "open_box")
+            report = ReportRun(args.report, session, keys, ["services.launcher", *(argv or sys.argv[1:])],
+                               task) if args.report else None
+            live = LiveView(session, keys, args.rerun) if args.rerun else None
+            teleop_args: list[str] = []
+            for name in args.wanted:
+                if importlib.util.find_spec(f"services.{name}.__main__") is None:
+                    log.warning("service %s is not implemented yet: skipped", name)
+                    continue
+                extra = service_args(name, args.expert_store)
+                teleop_args = extra if name == "teleop" else teleop_args
+                sup.start(name, [sys.executable, "-m", f"services.{name}", *extra], env)
             watcher = watch_alive(session, keys, lambda s, i, up: log.info("%s/%s %s", s, i, "up" if up else "down"))
             statuses: dict[str, RobotStatus] = {}
             status_sub = Subscriber(session, keys.robot_status("*"), RobotStatus,
                                     lambda m, k: statuses.__setitem__(m.robot_id, m))
             t0 = last_report = time.monotonic()
-            reached = False
-            episodes = EpisodeRunner(session, keys, args.episodes, args.seed_base, stop,
-                                                                     args.max_steps) if args.episodes else None
-            while not stop.is_set() and (args.duration <= 0 or time.monotonic() - t0 < args.duration):
-                for name, proc in children.items():
-                    if proc.poll() is not None:
-                        log.error("service %s exited with code %s", name, proc.returncode)
-                        stop.set()
+            if args.episodes:
+                after = finale_for(report, sup, teleop_args, stop, args.takeover_hold) if report else None
+                episodes = EpisodeRunner(session, keys, args.episodes, args.seed_base, stop, args.max_steps, after)
+            while not stop.is_set():
+                if args.duration > 0 and time.monotonic() - t0 >= args.duration:
+                    break
+                sup.poll()
+                if sup.gave_up:
+                    stopped_by, code = f"giving up on {', '.join(sup.gave_up)}", 1
+                    break
                 done = [st for st in list(statuses.values())
                         if args.until_chunks and st.counters.get("chunks_accepted", 0) >= args.until_chunks]
                 if episodes is not None:
@@ -218,28 +243,41 @@ def main(argv: list[str] | None = None) -> int:
                 if done:
                     log.info("robot %s accepted %d chunks: stopping (--until-chunks %d)", done[0].robot_id,
                              done[0].counters["chunks_accepted"], args.until_chunks)
-                    reached = True
+                    stopped_by = "--until-chunks"
                     break
                 stop.wait(0.2)
+            else:
+                stopped_by = f"signal {signals.received}" if signals.received else (
+                    "all episodes done" if episodes is not None and episodes.finished else
+                    f"the episodes failing ({episodes.error})" if episodes is not None else "a stop request")
+            stop.set()
+            if episodes is not None:
+                episodes.join(30.0)  # a takeover in progress ends on stop; its release is sent first
             status_sub.close()
             watcher.undeclare()
-        failed = [n for n, p in children.items() if p.poll() not in (None, 0)]
+            exit_codes = sup.stop()
+            if live is not None:
+                live.close()
+                log.info("live view recorded to %s (%d messages)", live.path, live.logged)
+            if report is not None:
+                report.write(stopped_by=stopped_by, episodes_requested=args.episodes,
+                             episodes=episodes.results if episodes is not None else [], services=sup.summary(),
+                             exit_codes=exit_codes)
         if episodes is not None and not episodes.finished:
             log.error("stopped after %d of %d episodes", len(episodes.results), args.episodes)
             return 1
-        if args.until_chunks and not reached:
+        if args.until_chunks and stopped_by != "--until-chunks":
             log.error("no robot accepted %d chunks before the deadline", args.until_chunks)
             return 1
-        return 1 if failed else 0
+        return code
     finally:
-        for proc in [*children.values(), router]:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-        for proc in [*children.values(), router]:
-            try:
-                proc.wait(5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        sup.stop()
+        if router.poll() is None:
+            router.send_signal(signal.SIGTERM)
+        try:
+            router.wait(5)
+        except subprocess.TimeoutExpired:
+            router.kill()
         log.info("loop stopped")
 
 

@@ -1,0 +1,10 @@
+"""The main job's run report (``python -m services.launcher --report DIR``).
+
+    latency.py   obs -> chunk -> command latency from message stamps (transport-free)
+    recorder.py  the bus subscriptions that feed it, camera frames, takeover events, mode changes
+    takeover.py  one scripted takeover through teleop's HTTP API
+    ego.py       an ego frame rendered with robot_sim's head camera, aligned by the alignment service's HTTP API
+    http.py      stdlib HTTP helpers (JSON calls, one multipart POST)
+    plots.py     the PNGs (matplotlib, Agg)
+    writer.py    report.md + report.json
+"""
