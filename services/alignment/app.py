@@ -30,7 +30,8 @@ from services.kit import BodyLimit, api_key_dependency
 def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_bytes: int = 32 << 20,
                jpeg_quality: int = 90, bus_state: Callable[[], str] | None = None) -> FastAPI:
     """The app; ``bus_state`` (e.g. ``BusConnection.state``) is reported by /healthz as ``"bus"``."""
-    app = FastAPI(title="EgoWild2Dex alignment (GeoFormer)", version="1")
+    app = FastAPI(title="EgoWild2Dex alignment (GeoFormer)", version="1",
+                  openapi_url=None if api_key else "/openapi.json")  # with a key: no open schema or docs
     v1 = APIRouter(prefix="/v1", dependencies=[Depends(api_key_dependency(api_key))])
     registry = CollectorRegistry()
     requests = Counter("ew2d_align_requests", "HTTP requests", ["route", "status"], registry=registry)

@@ -187,7 +187,8 @@ def create_app(host: PolicyHost, *, api_key: str | None = None, checkpoint_root:
                bus_state: Callable[[], str] | None = None, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     """The app over ``host``; ``bus_state()`` ("connected" | "connecting") is reported by /healthz (none:
     "disabled"). ``checkpoint_root`` None: no runtime swaps."""
-    app = FastAPI(title="EgoWild2Dex inference", version="1")
+    app = FastAPI(title="EgoWild2Dex inference", version="1",
+                  openapi_url=None if api_key else "/openapi.json")  # with a key: no open schema or docs
     app.state.host, app.state.api_key = host, api_key
     app.state.checkpoint_root, app.state.bus_state = checkpoint_root, bus_state
     app.include_router(health)

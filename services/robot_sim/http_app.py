@@ -38,7 +38,8 @@ class ServiceState:
 
 def create_app(state: ServiceState, *, api_key: str | None = None,
                bus_state: Callable[[], str] | None = None) -> FastAPI:
-    app = FastAPI(title="EgoWild2Dex robot_sim", version="1")
+    app = FastAPI(title="EgoWild2Dex robot_sim", version="1",
+                  openapi_url=None if api_key else "/openapi.json")  # with a key: no open schema or docs
     v1 = APIRouter(prefix="/v1", dependencies=[Depends(api_key_dependency(api_key))])
 
     @app.get("/healthz")

@@ -58,7 +58,8 @@ def takeover_frame(state: ServiceState) -> dict:
 
 def create_app(state: ServiceState, takeover: TakeoverSession, *, api_key: str | None = None,
                bus_state: Callable[[], str] | None = None, bridge: QueuedSource | None = None) -> FastAPI:
-    app = FastAPI(title="EgoWild2Dex teleop", version="1")
+    app = FastAPI(title="EgoWild2Dex teleop", version="1",
+                  openapi_url=None if api_key else "/openapi.json")  # with a key: no open schema or docs
     v1 = APIRouter(prefix="/v1", dependencies=[Depends(api_key_dependency(api_key))])
 
     @app.get("/healthz")
