@@ -9,7 +9,7 @@ Why this model of loss: zenoh runs here over TCP, which never loses single bytes
 application as a *stall*: the bytes behind it wait for the retransmission (>= 200 ms, Linux' minimum RTO), then
 arrive in a burst. So each read chunk is delayed by ``delay + U(0, jitter)`` (never reordered: TCP delivers in
 order), with probability ``stall_prob`` it (and everything behind it) is held ``stall_ms`` more, and every
-``cut_every_s`` all connections are aborted -- a link that goes away (cable, Wi-Fi, NAT timeout); zenoh then
+``cut_every_s`` (and on SIGUSR1) all connections are aborted -- a link that goes away (cable, Wi-Fi, NAT timeout); zenoh then
 reconnects by itself. Dropping datagrams on zenoh's UDP transport would model loss differently, but the services
 run on TCP, and UDP loss inside zenoh is not what they would see.
 
@@ -125,9 +125,14 @@ class Relay:
         self.stats.cuts += 1
         return n
 
+    def cut_and_report(self) -> None:
+        n = self.cut()
+        print(f"CUT {self.stats.cuts} connections={n}", flush=True)
+
     async def run(self, listen: tuple[str, int], stop: asyncio.Event) -> None:
         server = await asyncio.start_server(self._serve, *listen)
         host, port = server.sockets[0].getsockname()[:2]
+        asyncio.get_running_loop().add_signal_handler(signal.SIGUSR1, self.cut_and_report)
         print(f"READY tcp/{host}:{port}", flush=True)
         async with server:
             every = self.model.cut_every_s
@@ -135,8 +140,7 @@ class Relay:
                 try:
                     await asyncio.wait_for(stop.wait(), timeout=every if every > 0 else None)
                 except asyncio.TimeoutError:
-                    n = self.cut()
-                    print(f"CUT {self.stats.cuts} connections={n}", flush=True)
+                    self.cut_and_report()
         print("STATS " + json.dumps(asdict(self.stats)), flush=True)
 
 
