@@ -3,6 +3,9 @@
     wait for a preview (GET /v1/takeover: phase no longer idle) -> POST /v1/takeover -> wait for engaged (or the
     robot's rejection) -> hold ``hold_s`` -> POST /v1/release -> wait until the robot is handed back
 
+A request that teleop does not act on within ``retry_s`` (the phase still ``preview``: teleop drops the wish on a
+tick whose operator input is held by its hygiene) is posted again, as an operator presses again.
+
 The teleop service decides and the robot judges (its TakeoverEvents on the bus are what the report shows next to
 this timeline). Returns {"outcome", "timeline": [{"t", "what"}], "reason"}; never raises for a refused takeover.
 """
@@ -17,7 +20,7 @@ from services.report.http import HttpError, call_json
 HELD = ("requested", "anchoring", "engaged")
 
 
-def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0,
+def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0, retry_s: float = 2.0,
                       stop: threading.Event | None = None) -> dict:
     stop = stop or threading.Event()
     t0, timeline = time.monotonic(), []
@@ -28,15 +31,24 @@ def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0,
     def state() -> dict:
         return call_json(url + "/v1/takeover")
 
-    def wait(pred, what: str) -> dict | None:
+    def wait(pred, what: str, retry=None) -> dict | None:
         deadline = time.monotonic() + timeout_s
+        retry_at = time.monotonic() + retry_s
         while time.monotonic() < deadline and not stop.is_set():
             s = state()
             if pred(s):
                 return s
+            if retry is not None and time.monotonic() >= retry_at:
+                retry(s)
+                retry_at = time.monotonic() + retry_s
             stop.wait(0.1)
         note(f"gave up waiting for {what} after {timeout_s:.0f} s (phase {state()['phase']})")
         return None
+
+    def ask_again(s: dict) -> None:
+        if s["phase"] == "preview":
+            call_json(url + "/v1/takeover", "POST")
+            note("POST /v1/takeover again (teleop had not acted on the request)")
 
     def result(outcome: str, reason: str = "") -> dict:
         return {"outcome": outcome, "reason": reason, "timeline": timeline, "url": url}
@@ -48,7 +60,7 @@ def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0,
         before = state().get("robot_rejected", 0)
         call_json(url + "/v1/takeover", "POST")
         note("POST /v1/takeover")
-        s = wait(lambda s: s["phase"] == "engaged" or s.get("robot_rejected", 0) > before, "engaged")
+        s = wait(lambda s: s["phase"] == "engaged" or s.get("robot_rejected", 0) > before, "engaged", ask_again)
         if s is None:
             return result("timed out", "no decision from the robot")
         if s["phase"] != "engaged":
