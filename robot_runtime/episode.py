@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 OPS = ("reset", "status")
+FIELDS = ("op", "task", "seed")
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,9 @@ def parse_request(req: dict) -> EpisodeRequest:
     """Validate an episode request; ValueError naming the bad field."""
     if not isinstance(req, dict):
         raise ValueError(f"request: must be a mapping, got {type(req).__name__}")
+    unknown = sorted(str(k) for k in req if k not in FIELDS)
+    if unknown:  # a typo ("sed") must not reset with the default seed, a stray message not read as a status
+        raise ValueError(f"{unknown[0]}: unknown field; valid: {', '.join(FIELDS)}")
     op = req.get("op", "status")
     if op not in OPS:
         raise ValueError(f"op: unknown {op!r}; valid: {', '.join(OPS)}")
