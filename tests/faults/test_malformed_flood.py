@@ -12,6 +12,7 @@ import httpx
 import numpy as np
 import zenoh
 
+from shared import codec
 from shared.messages import (ActionChunk, HandInput, JointCommand, Observation, OperatorInput, TakeoverEvent)
 from tests.conftest import eventually, free_port, spawn, wait_line
 from tests.faults.rig import ROBOT, counter, running_stack
@@ -50,7 +51,8 @@ def test_a_flood_of_malformed_payloads_on_every_topic(tiny_ckpt):
             with st.col.lock:
                 accepted0, tick0 = counter(st.col, "chunks_accepted"), st.col.obs[-1].header.seq
             payloads = {key: bad_payloads(ex, seed=i) for i, (key, ex) in enumerate(TOPICS.items())}
-            queries = [b"\xc1", b"\x93\x01\x02\x03", b"\x81\xa2op\xa4nope", b"\x81\xa2op\x07"]  # bad requests
+            queries = [b"\xc1", codec.packb([1, 2, 3]), codec.packb({"op": "nope"}), codec.packb({"op": 7}),
+                       codec.packb({"op": "reset", "sed": 3}), codec.encode(TOPICS[KEYS.robot_teleop_cmd(ROBOT)])]
             sent, replies, stop = {k: 0 for k in payloads}, [], threading.Event()
 
             def flood():  # ROUNDS rounds of every case on every key, each round a burst, 0.1 s apart
