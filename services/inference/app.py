@@ -137,7 +137,10 @@ async def swap_checkpoint(req: CheckpointRequest, request: Request, host: Host) 
     if root is None:
         raise HTTPException(403, detail="path: runtime swaps are off: no checkpoint root (--checkpoint-root, or "
                                         "the folder of --checkpoint)")
-    path = Path(req.path).expanduser().resolve()
+    try:
+        path = Path(req.path).expanduser().resolve()
+    except (ValueError, RuntimeError, OSError) as e:  # a NUL byte; "~user" with no such user; a loop of links
+        raise HTTPException(422, detail=f"path: not a usable file path ({e})") from None
     if not path.is_relative_to(Path(root).resolve()):
         raise HTTPException(403, detail=f"path: outside the allowed checkpoint root {root}")
     try:

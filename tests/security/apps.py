@@ -21,6 +21,7 @@ from services.teleop.retarget import RetargetConfig, Retargeter
 from services.teleop.session import ServiceState as TeleopState
 from services.teleop.session import SessionConfig, TakeoverSession
 from services.teleop.sources import QueuedSource
+from shared.messages import RobotStatus
 from tests.alignment.helpers import make_checkpoint
 from tests.inference.helpers import ScriptedExpert
 
@@ -53,7 +54,9 @@ def _alignment(folder: Path, api_key: str | None) -> FastAPI:
 
 
 def _robot_sim(folder: Path, api_key: str | None) -> FastAPI:
-    return robot_app(RobotState("robot0"), api_key=api_key, bus_state=lambda: "connecting")
+    state = RobotState("robot0", control="running")  # as once the control loop has published (else /v1/status: 503)
+    state.on_status(RobotStatus.create(seq=1, source="test", robot_id="robot0", mode="policy", tick=3))
+    return robot_app(state, api_key=api_key, bus_state=lambda: "connecting")
 
 
 def _teleop(folder: Path, api_key: str | None) -> FastAPI:
