@@ -46,7 +46,8 @@ class Child:
     env: dict[str, str]
     proc: subprocess.Popen | None = None
     started_at: float = 0.0
-    restarts: int = 0
+    restarts: int = 0  # after crashes
+    planned_restarts: int = 0  # restart() calls
     in_a_row: int = 0  # crashes since the last run that stayed up reset_after_s
     restart_at: float | None = None  # when a crashed service is due to start again
     url: str = ""  # from its READY line
@@ -66,7 +67,8 @@ class Supervisor:
         self.children: dict[str, Child] = {}
         self.gave_up: list[str] = []
         self.stopping = False
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the counters the output pumps write
+        self._procs = threading.Lock()  # poll() and restart() one at a time
 
     def start(self, name: str, argv: list[str], env: dict[str, str]) -> Child:
         child = self.children[name] = Child(name, list(argv), dict(env))
@@ -80,7 +82,8 @@ class Supervisor:
         for stream, out, is_stdout in ((child.proc.stdout, sys.stdout, True), (child.proc.stderr, sys.stderr, False)):
             threading.Thread(target=self._pump, args=(child, child.proc, stream, out, is_stdout), daemon=True,
                              name=f"{child.name}-{'out' if is_stdout else 'err'}").start()
-        again = f" (restart {child.restarts})" if child.restarts else ""
+        n = child.restarts + child.planned_restarts
+        again = f" (restart {n})" if n else ""
         log.info("started %s (pid %d)%s", child.name, child.proc.pid, again)
 
     def _pump(self, child: Child, proc: subprocess.Popen, stream, out, is_stdout: bool) -> None:
@@ -98,17 +101,39 @@ class Supervisor:
 
     def poll(self) -> None:
         """Log and schedule the restart of every service that died; start those whose delay has passed."""
-        now = self.clock()
-        for child in self.children.values():
+        with self._procs:
+            now = self.clock()
+            for child in self.children.values():
+                if self.stopping:
+                    return
+                if child.name in self.gave_up:
+                    continue
+                if child.restart_at is None and child.proc is not None and child.proc.poll() is not None:
+                    self._crashed(child, now)
+                elif child.restart_at is not None and now >= child.restart_at:
+                    child.restarts += 1
+                    self._spawn(child)
+
+    def restart(self, name: str, extra_args: tuple[str, ...] = (), timeout: float = 10.0) -> Child:
+        """Stop ``name`` (SIGTERM, SIGKILL after ``timeout``) and start it again at once, with ``extra_args``
+        added to its command line from now on: a planned restart, not counted as a crash."""
+        with self._procs:
+            child = self.children[name]
+            child.argv += [a for a in extra_args if a not in child.argv]
             if self.stopping:
-                return
-            if child.name in self.gave_up:
-                continue
-            if child.restart_at is None and child.proc is not None and child.proc.poll() is not None:
-                self._crashed(child, now)
-            elif child.restart_at is not None and now >= child.restart_at:
-                child.restarts += 1
-                self._spawn(child)
+                raise RuntimeError(f"{name}: not restarted, the launcher is stopping")
+            if child.proc is not None and child.proc.poll() is None:
+                child.proc.terminate()
+                try:
+                    child.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    child.proc.kill()
+                    child.proc.wait()
+            log.info("restarting %s on request (exit code %s)", name, child.proc.returncode if child.proc else None)
+            child.planned_restarts += 1
+            child.url = ""
+            self._spawn(child)
+            return child
 
     def _crashed(self, child: Child, now: float) -> None:
         code, uptime = child.proc.returncode, now - child.started_at
@@ -132,13 +157,14 @@ class Supervisor:
     def summary(self) -> dict[str, dict]:
         """Per service: restarts, exit codes, warnings / errors counted, the last such lines, the current pid."""
         with self._lock:
-            return {n: {"restarts": c.restarts, "exits": list(c.exits), "warnings": c.warnings, "errors": c.errors,
-                        "last_lines": list(c.log_lines), "running": c.proc is not None and c.proc.poll() is None,
+            return {n: {"restarts": c.restarts, "planned_restarts": c.planned_restarts, "exits": list(c.exits),
+                        "warnings": c.warnings, "errors": c.errors, "last_lines": list(c.log_lines), "running": c.proc is not None and c.proc.poll() is None,
                         "gave_up": n in self.gave_up} for n, c in self.children.items()}
 
     def stop(self, timeout: float = 5.0) -> dict[str, int | None]:
         """SIGTERM every service (SIGKILL after ``timeout``), no restart from here on; their exit codes."""
-        self.stopping = True
+        with self._procs:
+            self.stopping = True
         procs = {n: c.proc for n, c in self.children.items() if c.proc is not None}
         for proc in procs.values():
             if proc.poll() is None:

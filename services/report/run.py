@@ -11,6 +11,7 @@ import logging
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 from services.report.ego import ego_alignment
 from services.report.recorder import LoopRecorder
@@ -45,15 +46,25 @@ class ReportRun:
         self.errors = ErrorLines()
         logging.getLogger("ew2d").addHandler(self.errors)
 
-    def finale(self, robot: str, results: list[dict], *, teleop_url: str | None, teleop_why: str,
-               align_url: str | None, stop: threading.Event, hold_s: float = 3.0) -> None:
-        """The scripted takeover (when teleop runs the synthetic operator; ``teleop_why`` says why not) and the
-        ego frame with its alignment (the last episode's task and seed)."""
-        if teleop_url:
-            log.info("report: scripted takeover through %s", teleop_url)
-            self.takeover = scripted_takeover(teleop_url, hold_s=hold_s, stop=stop)
-            log.info("report: takeover %s%s", self.takeover["outcome"],
-                     f" ({self.takeover['reason']})" if self.takeover["reason"] else "")
+    def finale(self, robot: str, results: list[dict], *, teleop: Callable[[], str] | None, teleop_why: str,
+               align_url: str | None, stop: threading.Event, hold_s: float = 3.0, attempts: int = 2) -> None:
+        """The scripted takeover (``teleop()`` gives a freshly started synthetic operator's URL; None: not
+        performed, ``teleop_why`` says why), tried again with a fresh operator after a rejection, up to
+        ``attempts`` times; then the ego frame with its alignment (the last episode's task and seed)."""
+        if teleop is not None:
+            tries: list[dict] = []
+            while len(tries) < attempts and not stop.is_set():
+                url = teleop()
+                t = (scripted_takeover(url, hold_s=hold_s, stop=stop) if url else
+                     {"outcome": "not performed", "reason": "teleop did not come back (no READY line)",
+                      "timeline": [], "url": ""})
+                tries.append(t)
+                log.info("report: takeover attempt %d: %s%s", len(tries), t["outcome"],
+                         f" ({t['reason']})" if t["reason"] else "")
+                if t["outcome"] != "rejected":
+                    break
+            if tries:
+                self.takeover = tries[-1] | {"attempts": len(tries), "earlier": tries[:-1]}
         else:
             self.takeover_skipped = f"Not performed: {teleop_why}."
         seed = results[-1]["seed"] if results else 0

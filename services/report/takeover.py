@@ -3,8 +3,9 @@
     wait for a preview (GET /v1/takeover: phase no longer idle) -> POST /v1/takeover -> wait for engaged (or the
     robot's rejection) -> hold ``hold_s`` -> POST /v1/release -> wait until the robot is handed back
 
-A request that teleop does not act on within ``retry_s`` (the phase still ``preview``: teleop drops the wish on a
-tick whose operator input is held by its hygiene) is posted again, as an operator presses again.
+While the phase stays ``preview`` (teleop dropped the wish on a tick whose input its hygiene held, or the robot
+rejected it: not aligned) the request is posted again every ``retry_s``, as an operator presses again; a 409
+(teleop asked already, with ``--auto-request``) is noted, not an error.
 
 The teleop service decides and the robot judges (its TakeoverEvents on the bus are what the report shows next to
 this timeline). Returns {"outcome", "timeline": [{"t", "what"}], "reason"}; never raises for a refused takeover.
@@ -31,24 +32,24 @@ def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0, re
     def state() -> dict:
         return call_json(url + "/v1/takeover")
 
-    def wait(pred, what: str, retry=None) -> dict | None:
+    def ask(what: str) -> None:
+        try:
+            call_json(url + "/v1/takeover", "POST")
+            note(what)
+        except HttpError as e:  # 409: teleop asked already (auto-request) or holds the robot
+            if e.status != 409:
+                raise
+            note(f"{what}: {e.detail}")
+
+    def wait(pred, what: str) -> dict | None:
         deadline = time.monotonic() + timeout_s
-        retry_at = time.monotonic() + retry_s
         while time.monotonic() < deadline and not stop.is_set():
             s = state()
             if pred(s):
                 return s
-            if retry is not None and time.monotonic() >= retry_at:
-                retry(s)
-                retry_at = time.monotonic() + retry_s
             stop.wait(0.1)
         note(f"gave up waiting for {what} after {timeout_s:.0f} s (phase {state()['phase']})")
         return None
-
-    def ask_again(s: dict) -> None:
-        if s["phase"] == "preview":
-            call_json(url + "/v1/takeover", "POST")
-            note("POST /v1/takeover again (teleop had not acted on the request)")
 
     def result(outcome: str, reason: str = "") -> dict:
         return {"outcome": outcome, "reason": reason, "timeline": timeline, "url": url}
@@ -57,15 +58,22 @@ def scripted_takeover(url: str, hold_s: float = 3.0, timeout_s: float = 30.0, re
         if wait(lambda s: s["phase"] != "idle", "a preview") is None:
             return result("not performed", "teleop showed no preview (no robot observation or operator input)")
         note("preview: the synthetic operator's motion is anchored at the robot's command")
-        before = state().get("robot_rejected", 0)
-        call_json(url + "/v1/takeover", "POST")
-        note("POST /v1/takeover")
-        s = wait(lambda s: s["phase"] == "engaged" or s.get("robot_rejected", 0) > before, "engaged", ask_again)
-        if s is None:
-            return result("timed out", "no decision from the robot")
+        s = state()
+        rejected, asked, deadline = s.get("robot_rejected", 0), time.monotonic(), time.monotonic() + timeout_s
+        any_rejected = False
+        ask("POST /v1/takeover")
+        while s["phase"] != "engaged" and time.monotonic() < deadline and not stop.is_set():
+            stop.wait(0.1)
+            s = state()
+            if s.get("robot_rejected", 0) > rejected:
+                rejected, any_rejected = s["robot_rejected"], True
+                note(f"the robot rejected a request: {s['last_reason']}")
+            if s["phase"] == "preview" and time.monotonic() - asked >= retry_s:
+                asked = time.monotonic()
+                ask("POST /v1/takeover again")
         if s["phase"] != "engaged":
-            note(f"robot rejected the takeover: {s['last_reason']}")
-            return result("rejected", s["last_reason"])
+            note(f"not engaged after {timeout_s:.0f} s (phase {s['phase']})")
+            return result("rejected" if any_rejected else "timed out", s.get("last_reason", ""))
         note("engaged: the operator drives the robot (Anchored Delta-Cmd, paper eq. (20), Appendix A)")
         stop.wait(hold_s)
         call_json(url + "/v1/release", "POST")

@@ -102,7 +102,13 @@ def _takeover(run: RunData, md: list[str]) -> None:
     if t is None:
         md += [run.takeover_skipped or "Not performed.", ""]
     else:
-        md += [f"Outcome: **{t['outcome']}**{': ' + t['reason'] if t.get('reason') else ''} (teleop {t['url']}).",
+        md += ["teleop is restarted for it with `--auto-request`, so that its synthetic operator (the expert "
+               "store's episode 0 replayed as a tracked person) starts anew from the robot's current command and, "
+               "having no buttons, lines up with the robot (hands included) before engaging; the launcher asks "
+               "with `POST /v1/takeover`, holds, and releases with `POST /v1/release`.", ""]
+        md += [f"- attempt {i + 1}: {e['outcome']}: {e['reason']}" for i, e in enumerate(t.get("earlier", []))]
+        md += [f"Outcome (attempt {t.get('attempts', 1)}): **{t['outcome']}**"
+               f"{': ' + t['reason'] if t.get('reason') else ''} (teleop {t['url']}).",
                "", "| t s | step |", "|---|---|"] + [f"| {s['t']:.2f} | {s['what']} |" for s in t["timeline"]] + [""]
     if run.takeover_events:
         md += ["Takeover events on the bus:", "", "| t s | kind | from | operator | reason |", "|---|---|---|---|---|"]
