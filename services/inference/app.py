@@ -147,6 +147,8 @@ async def swap_checkpoint(req: CheckpointRequest, request: Request, host: Host) 
         return await to_thread.run_sync(host.load, str(path))
     except (ValueError, OSError) as e:  # CheckpointError is a ValueError
         raise HTTPException(400, detail=f"path: {e}") from None
+    except RuntimeError as e:  # a host built without a loader (a library server): "no checkpoint loader"
+        raise HTTPException(409, detail=f"path: runtime swaps are off: {e}") from None
 
 
 @control.post("/reset")

@@ -4,8 +4,9 @@ sent): every operation, with schema-conforming (positive) and schema-violating (
 each field by its ``loc``). ``/v1/act`` reads its body itself (JSON or msgpack: no schema),
 so hypothesis fuzzes it with openpi-shaped dicts of arbitrary values and random bytes.
 
-Regression found by it: ``POST /v1/checkpoint {"path": "\\u0000"}`` raised ValueError (embedded null byte) in
-``Path.resolve`` and answered 500; it is 422 naming ``path`` now."""
+Regressions: ``POST /v1/checkpoint {"path": "\\u0000"}`` raised ValueError (embedded null byte) in ``Path.resolve``
+and answered 500 (found by schemathesis); it is 422 naming ``path`` now. A swap on a host without a checkpoint
+loader (a library server over a scripted policy) answered 500 (RuntimeError); it is 409 naming ``path``."""
 
 from __future__ import annotations
 
@@ -132,3 +133,11 @@ def test_checkpoint_path_with_a_nul_byte_is_422_naming_path(act_client):
     for bad in ("\u0000", "runs/\u0000x.safetensors"):
         r = act_client.post("/v1/checkpoint", json={"path": bad}, headers=AUTH)
         assert r.status_code == 422 and r.json()["detail"].startswith("path:"), r.text
+
+
+def test_a_swap_on_a_host_without_a_loader_is_409_naming_path(act_client, tmp_path_factory):
+    """A library host (a scripted policy, no loader) answered a swap inside the root with 500 (RuntimeError)."""
+    root = act_client.app.state.checkpoint_root
+    (root / "any.safetensors").write_bytes(b"x")
+    r = act_client.post("/v1/checkpoint", json={"path": str(root / "any.safetensors")}, headers=AUTH)
+    assert r.status_code == 409 and r.json()["detail"].startswith("path: runtime swaps are off"), r.text
