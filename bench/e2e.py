@@ -97,7 +97,8 @@ def latencies(rec: Recorder, t0_ns: int, t1_ns: int) -> dict:
     with rec.lock:
         obs, status, chunks = dict(rec.obs), list(rec.status), list(rec.chunks)
     to_chunk = [(c.header.stamp_ns - c.obs_stamp_ns) / 1e6 for c in chunks if t0_ns <= c.obs_stamp_ns <= t1_ns]
-    to_cmd, ticks = [], []
+    to_cmd, ticks, answered = [], [], {c.obs_seq for c in chunks}
+    matched = 0
     status.sort(key=lambda s: s.tick)
     for a, b in zip(status, status[1:]):
         d = {n: b.counters.get(n, 0) - a.counters.get(n, 0) for n in
@@ -109,9 +110,10 @@ def latencies(rec: Recorder, t0_ns: int, t1_ns: int) -> dict:
         if seq in obs and k in obs and t0_ns <= obs[seq][0] <= t1_ns:
             to_cmd.append((obs[k][0] - obs[seq][0]) / 1e6)
             ticks.append(k - seq)
+            matched += seq in answered  # a chunk answering that observation was published: the placing checks out
     seqs = sorted(s for s, (stamp, _) in obs.items() if t0_ns <= stamp <= t1_ns)
     span = (obs[seqs[-1]][0] - obs[seqs[0]][0]) / 1e9 if len(seqs) > 1 else float("nan")
-    return {"to_chunk": to_chunk, "to_cmd": to_cmd, "ticks": ticks, "obs_lost": int(np.sum(np.diff(seqs) - 1)),
+    return {"to_chunk": to_chunk, "to_cmd": to_cmd, "ticks": ticks, "matched": matched, "obs_lost": int(np.sum(np.diff(seqs) - 1)),
             "control_hz": (seqs[-1] - seqs[0]) / span if len(seqs) > 1 else float("nan")}
 
 
@@ -229,7 +231,7 @@ def main() -> None:
         out.update({"obs_to_chunk_ms_p50": pct(lat["to_chunk"], 50), "obs_to_chunk_ms_p95": pct(lat["to_chunk"], 95),
                     "obs_to_command_ms_p50": pct(lat["to_cmd"], 50), "obs_to_command_ms_p95": pct(lat["to_cmd"], 95),
                     "obs_to_command_ticks_p95": pct(lat["ticks"], 95), "chunks_n": len(lat["to_chunk"]),
-                    "commands_n": len(lat["to_cmd"]), "control_hz": round(lat["control_hz"], 2),
+                    "commands_n": len(lat["to_cmd"]), "commands_matched_n": lat["matched"], "control_hz": round(lat["control_hz"], 2),
                     "obs_lost": lat["obs_lost"], "obs_dropped_by_robot": st.counters.get("obs_dropped_by_bus", 0),
                     "missed_deadlines": st.counters.get("missed_deadlines", 0)})
         print(f"latency over {args.seconds:g} s ({out['chunks_n']} chunks, {out['commands_n']} placed): obs->chunk "
