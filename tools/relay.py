@@ -113,6 +113,8 @@ class Relay:
         self._writers |= {writer, up_writer}
         try:
             await asyncio.gather(self._pump(reader, up_writer), self._pump(up_reader, writer))
+        except asyncio.CancelledError:  # the relay is shutting down: the connection just ends
+            pass
         finally:
             self._writers -= {writer, up_writer}
 

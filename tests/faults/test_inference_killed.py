@@ -25,11 +25,15 @@ def test_killed_inference_hold_then_a_new_process_drives_again(tiny_ckpt):
         st.col.wait(lambda c: sum(o.mode == "hold" for o in c.obs) >= 10, 10.0, "ten held ticks")
         with st.col.lock:
             by_tick = {o.header.seq: o for o in st.col.obs}
-        k_hold = min(k for k, o in by_tick.items() if o.mode == "hold")
-        assert k_hold == hold.tick and k_hold > plan_end
+            # each tick's stamp: its observation's, else its status' (made right after it; both streams are
+            # latest-only, so a rare one may be replaced before it is sent)
+            stamp = {s.tick: s.header.stamp_ns for s in st.col.status} | {k: o.header.stamp_ns
+                                                                            for k, o in by_tick.items()}
+        k_hold = min([k for k, o in by_tick.items() if o.mode == "hold"] + [hold.tick])
+        assert k_hold > plan_end
         # held on the first tick past the watchdog's hold time after the plan's last step (robot stamps; one
         # tick of slack between the tick-start clock the watchdog reads and the observation stamp)
-        since = lambda k: (by_tick[k].header.stamp_ns - by_tick[plan_end].header.stamp_ns) / 1e9  # noqa: E731
+        since = lambda k: (stamp[k] - stamp[plan_end]) / 1e9  # noqa: E731
         assert since(k_hold) >= HOLD_AFTER_S - DT and since(k_hold - 1) <= HOLD_AFTER_S + DT, (since(k_hold - 1),
                                                                                               since(k_hold))
         held = [o for k, o in sorted(by_tick.items()) if k >= k_hold and o.mode == "hold"]
@@ -47,5 +51,5 @@ def test_killed_inference_hold_then_a_new_process_drives_again(tiny_ckpt):
         assert first_policy.header.seq > seq_before  # the same robot process: its tick count went on
         print(f"\nFAULT inference-kill: plan ended tick {plan_end}, hold at tick {k_hold} "
               f"({k_hold - plan_end} ticks, {since(k_hold) * 1e3:.0f} ms after the plan's last step); policy again "
-              f"at tick {first_policy.header.seq} ({(first_policy.header.stamp_ns - by_tick[k_hold].header.stamp_ns) / 1e9:.1f} s of hold, "
+              f"at tick {first_policy.header.seq} ({(first_policy.header.stamp_ns - stamp[k_hold]) / 1e9:.1f} s of hold, "
               f"a fresh process's start-up); chunks_accepted {before} -> {back.counters['chunks_accepted']}")
