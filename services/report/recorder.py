@@ -38,6 +38,7 @@ class FrameSampler:
         self._last = t
         if len(self.frames) >= self.keep:
             self.frames, self.period_s = self.frames[::2], self.period_s * 2
+            self._last = self.frames[-1]["t"]
 
     def strip(self, n: int = 8) -> list[dict]:
         """``n`` frames evenly spaced over those kept (all when fewer)."""

@@ -72,8 +72,9 @@ def _latency(run: RunData, out: Path, md: list[str]) -> None:
            "See `services/report/latency.py`.", "", "| stage | p50 ms | p95 ms | max ms | n |", "|---|---|---|---|---|"]
     md += [f"| {title} | {_ms(lat.get(name, {}))} |" for name, title in plots.STAGES]
     md += ["", f"{lat.get('chunks', 0)} chunks seen, {lat.get('applied', 0)} matched to the robot tick that applied "
-           f"them, {lat.get('matched_obs', 0)} matched to the observation they answer "
-           f"({lat.get('obs_seen', 0)} observations seen).", ""]
+           f"them, {lat.get('superseded', 0)} dropped by the robot for a newer one on the same tick, "
+           f"{lat.get('missed', 0)} taken by the robot but not seen here; {lat.get('matched_obs', 0)} matched to the "
+           f"observation they answer ({lat.get('obs_seen', 0)} observations seen).", ""]
     plots.latency_png(run.stages, out / "latency.png")
     md += ["![latency](latency.png)", ""]
 
@@ -123,8 +124,9 @@ def _services(run: RunData, md: list[str]) -> None:
            "errors | final exit |", "|---|---|---|---|---|---|"]
     for name, s in run.services.items():
         exits = ", ".join(f"{e['code']} after {e['uptime_s']:.0f} s" for e in s["exits"]) or "–"
-        md.append(f"| {name}{' (gave up)' if s['gave_up'] else ''} | {s['restarts']} | {exits} | {s['warnings']} | "
-                  f"{s['errors']} | {run.exit_codes.get(name, '–')} |")
+        planned = f" (+{s['planned_restarts']} planned)" if s.get("planned_restarts") else ""
+        md.append(f"| {name}{' (gave up)' if s['gave_up'] else ''} | {s['restarts']}{planned} | {exits} | "
+                  f"{s['warnings']} | {s['errors']} | {run.exit_codes.get(name, '–')} |")
     lines = [f"- `{name}`: `{line}`" for name, s in run.services.items() for line in s["last_lines"][-5:]]
     lines += [f"- `launcher`: `{line}`" for line in run.launcher_errors[-10:]]
     md += ["", "Last warning / error lines:" if lines else "No warning or error lines.", "", *lines, ""]
