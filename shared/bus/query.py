@@ -12,12 +12,15 @@ import zenoh
 
 from shared import codec
 from shared.errors import DecodeError
+from shared.kit import RateLimitedLog
 
 log = logging.getLogger("ew2d.bus")
 
 
 def serve(session: zenoh.Session, key: str, handler: Callable[[dict], dict]) -> zenoh.Queryable:
-    """Declare a queryable that answers ``handler(request_dict)``."""
+    """Declare a queryable that answers ``handler(request_dict)``; failed queries are logged rate-limited (the
+    first few, then every 100th), so a flood of bad requests does not flood the log."""
+    log_failed = RateLimitedLog(log)
 
     def on_query(query: zenoh.Query) -> None:
         try:
@@ -27,7 +30,7 @@ def serve(session: zenoh.Session, key: str, handler: Callable[[dict], dict]) -> 
                 raise DecodeError("payload", "request must be a map", type(req).__name__)
             reply = handler(req)
         except Exception as e:  # reported to the caller, never raised into zenoh
-            log.warning("query on %s failed: %s", key, e)
+            log_failed(logging.WARNING, "query on %s failed: %s", key, e)
             reply = {"error": f"{type(e).__name__}: {e}"}
         try:
             query.reply(query.key_expr, codec.packb(reply))
