@@ -60,6 +60,9 @@ class EpisodeRunner:
                 self.after(robot, self.results)
         except Exception as e:  # noqa: BLE001 - reported, and the loop stops with exit 1
             self.error = f"{type(e).__name__}: {e}"
-            log.error("episodes stopped: %s", e)
+            if self.stop.is_set():  # the loop is stopping (Ctrl-C, --duration): the services went away
+                log.info("episodes interrupted: %s", e)
+            else:
+                log.error("episodes stopped: %s", e)
         finally:
             self.stop.set()

@@ -67,9 +67,9 @@ def _latency(run: RunData, out: Path, md: list[str]) -> None:
     lat = run.latency
     md += ["## Latency: observation → chunk → command", "",
            "From message stamps (one wall clock): the observation's stamp, the chunk's stamp, and the stamp of "
-           "the first robot status that counts the chunk taken from its inbox (the control tick that applies it, "
-           "or drops it for a newer one; robot_sim publishes its status every tick while the launcher records). "
-           "See `services/report/latency.py`.", "", "| stage | p50 ms | p95 ms | max ms | n |", "|---|---|---|---|---|"]
+           "the robot status of the control tick that applied the chunk (the tick whose `chunks_received` went up "
+           "after it arrived; robot_sim publishes its status every tick while the launcher records, so this is "
+           "exact to the tick). See `services/report/latency.py`.", "", "| stage | p50 ms | p95 ms | max ms | n |", "|---|---|---|---|---|"]
     md += [f"| {title} | {_ms(lat.get(name, {}))} |" for name, title in plots.STAGES]
     md += ["", f"{lat.get('chunks', 0)} chunks seen, {lat.get('applied', 0)} matched to the robot tick that applied "
            f"them, {lat.get('superseded', 0)} dropped by the robot for a newer one on the same tick, "
@@ -106,7 +106,8 @@ def _takeover(run: RunData, md: list[str]) -> None:
         md += ["teleop is restarted for it with `--auto-request`, so that its synthetic operator (the expert "
                "store's episode 0 replayed as a tracked person) starts anew from the robot's current command and, "
                "having no buttons, lines up with the robot (hands included) before engaging; the launcher asks "
-               "with `POST /v1/takeover`, holds, and releases with `POST /v1/release`.", ""]
+               "with `POST /v1/takeover`, holds, and releases with `POST /v1/release` (after which that operator "
+               "may take over again on its own until the loop stops).", ""]
         md += [f"- attempt {i + 1}: {e['outcome']}: {e['reason']}" for i, e in enumerate(t.get("earlier", []))]
         md += [f"Outcome (attempt {t.get('attempts', 1)}): **{t['outcome']}**"
                f"{': ' + t['reason'] if t.get('reason') else ''} (teleop {t['url']}).",
