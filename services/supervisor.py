@@ -150,15 +150,13 @@ class Supervisor:
         log.error("service %s exited with code %s%s after %.1f s: restarting in %.1f s (crash %d in a row)",
                   child.name, code, f" ({why})" if why else "", uptime, delay, child.in_a_row)
 
-    def pid(self, name: str) -> int | None:
-        child = self.children.get(name)
-        return child.proc.pid if child and child.proc else None
-
     def summary(self) -> dict[str, dict]:
-        """Per service: restarts, exit codes, warnings / errors counted, the last such lines, the current pid."""
+        """Per service: restarts (after crashes, planned), exits, warnings / errors counted and the last such
+        lines, whether it runs now, whether it was given up."""
         with self._lock:
             return {n: {"restarts": c.restarts, "planned_restarts": c.planned_restarts, "exits": list(c.exits),
-                        "warnings": c.warnings, "errors": c.errors, "last_lines": list(c.log_lines), "running": c.proc is not None and c.proc.poll() is None,
+                        "warnings": c.warnings, "errors": c.errors, "last_lines": list(c.log_lines),
+                        "running": c.proc is not None and c.proc.poll() is None,
                         "gave_up": n in self.gave_up} for n, c in self.children.items()}
 
     def stop(self, timeout: float = 5.0) -> dict[str, int | None]:

@@ -56,7 +56,8 @@ class LoopRecorder:
         self.last_status: dict[str, RobotStatus] = {}
         self._lock = threading.Lock()
         self._subs = [Subscriber(session, keys.robot_obs(robot_id), Observation, self._obs),
-                      Subscriber(session, keys.robot_chunk(robot_id), ActionChunk, lambda m, k: self.latency.on_chunk(m)),
+                      Subscriber(session, keys.robot_chunk(robot_id), ActionChunk,
+                                 lambda m, k: self.latency.on_chunk(m)),
                       Subscriber(session, keys.robot_status(robot_id), RobotStatus, self._status),
                       Subscriber(session, keys.robot_takeover(robot_id), TakeoverEvent, self._takeover)]
 

@@ -69,7 +69,8 @@ def _latency(run: RunData, out: Path, md: list[str]) -> None:
            "From message stamps (one wall clock): the observation's stamp, the chunk's stamp, and the stamp of "
            "the robot status of the control tick that applied the chunk (the tick whose `chunks_received` went up "
            "after it arrived; robot_sim publishes its status every tick while the launcher records, so this is "
-           "exact to the tick). See `services/report/latency.py`.", "", "| stage | p50 ms | p95 ms | max ms | n |", "|---|---|---|---|---|"]
+           "exact to the tick). See `services/report/latency.py`.", "",
+           "| stage | p50 ms | p95 ms | max ms | n |", "|---|---|---|---|---|"]
     md += [f"| {title} | {_ms(lat.get(name, {}))} |" for name, title in plots.STAGES]
     md += ["", f"{lat.get('chunks', 0)} chunks seen, {lat.get('applied', 0)} matched to the robot tick that applied "
            f"them, {lat.get('superseded', 0)} dropped by the robot for a newer one on the same tick, "

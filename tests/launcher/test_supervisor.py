@@ -57,3 +57,30 @@ def test_a_planned_restart_is_not_a_crash_and_stop_restarts_nothing(caplog):
 def test_bad_settings_name_the_field():
     with pytest.raises(ValueError, match="max_crashes"):
         Supervisor(max_crashes=0)
+
+
+class ManualClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_a_service_that_stayed_up_long_enough_starts_its_backoff_over(caplog):
+    caplog.set_level(logging.INFO, "ew2d.launcher")
+    clock = ManualClock()
+    sup = Supervisor(Backoff(initial_s=0.5, max_s=10.0, reset_after_s=30.0), max_crashes=2, clock=clock)
+    child = sup.start("crashy", CRASH, {})
+    try:
+        for _ in range(3):
+            child.proc.wait(10)
+            clock.t += 31.0  # it "stayed up" 31 s before each crash
+            sup.poll()
+            assert child.in_a_row == 1 and child.restart_at == clock.t + 0.5
+            clock.t += 0.5
+            sup.poll()  # due: started again
+        assert child.restarts == 3 and not sup.gave_up
+        assert caplog.text.count("restarting in 0.5 s (crash 1 in a row)") == 3
+    finally:
+        sup.stop()
