@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"the episodes failing ({episodes.error})" if episodes is not None else "a stop request")
             stop.set()
             if episodes is not None:
-                episodes.join(5.0)  # a takeover in progress ends on stop, its release sent first
+                episodes.join(2.0)  # a takeover in progress ends on stop, its release sent first
             status_sub.close()
             watcher.undeclare()
             exit_codes = sup.stop()
