@@ -36,7 +36,7 @@ import numpy as np
 from services.inference.settings import default_checkpoint
 from services.live_view import LiveView, LiveViewUnavailable, check_available
 from services.loop_episodes import EpisodeRunner
-from services.report.run import ReportRun
+from services.report.run import ReportRun, finale_for
 from services.supervisor import Supervisor
 from shared.bus import BusSettings, Publisher, Subscriber, open_session, watch_alive
 from shared.bus.settings import DEFAULT_ROUTER
@@ -174,31 +174,6 @@ class Signals:
         self.stop.set()
 
 
-def fresh_operator(sup: Supervisor, stop: threading.Event, timeout: float = 60.0) -> str:
-    """teleop restarted with ``--auto-request``, so that its synthetic operator replays its episode anew from the
-    robot's current command (the replay runs once from teleop's start) and, having no buttons, lines up with the
-    robot, hands included, before it engages (paper Appendix A, pre-alignment); its URL once it is READY."""
-    log.info("report: restarting teleop with --auto-request for the scripted takeover (a fresh synthetic operator)")
-    child = sup.restart("teleop", ("--auto-request",))
-    deadline = time.monotonic() + timeout
-    while not child.url and time.monotonic() < deadline and not stop.is_set():
-        stop.wait(0.05)
-    return child.url
-
-
-def finale_for(report: ReportRun, sup: Supervisor, teleop_args: list[str], stop: threading.Event, hold_s: float):
-    """The ``after`` of the episodes: the report's scripted takeover (synthetic operator only) and ego frame."""
-    def run(robot: str, results: list[dict]) -> None:
-        synthetic = "synthetic" in teleop_args or os.environ.get("EW2D_TELEOP_SOURCE") == "synthetic"
-        why = ("teleop is not running" if "teleop" not in sup.children else
-               "no expert store for teleop's synthetic operator (--expert-store / EW2D_TELEOP_EXPERT_STORE); "
-               "teleop listens for OperatorInput on the bus" if not synthetic else "")
-        align = sup.children.get("alignment")
-        report.finale(robot, results, teleop=None if why else (lambda: fresh_operator(sup, stop)), teleop_why=why,
-                      align_url=align.url if align is not None and align.url else None, stop=stop, hold_s=hold_s)
-    return run
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -269,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
             exit_codes = sup.stop()
             if live is not None:
                 live.close()
-                log.info("live view recorded to %s (%d messages)", live.path, live.logged)
+                log.info("live view recorded to %s (%s)", live.path,
+                         ", ".join(f"{r} {kind}: {n}" for (r, kind), n in sorted(live.logged.items())) or "nothing")
             if report is not None:
                 report.write(stopped_by=stopped_by, episodes_requested=args.episodes,
                              episodes=episodes.results if episodes is not None else [], services=sup.summary(),

@@ -18,8 +18,8 @@ the install line when it is missing.
 
 from __future__ import annotations
 
+import collections
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -64,7 +64,7 @@ class LiveView:
         self._last_frame: dict[tuple[str, str], int] = {}
         self._modes: dict[str, str] = {}
         self._lock = threading.Lock()
-        self.logged = 0
+        self.logged: collections.Counter = collections.Counter()  # (robot, kind) -> messages logged
         self._subs = [Subscriber(session, keys.robot_obs(robot_id), Observation, self._obs),
                       Subscriber(session, keys.robot_chunk(robot_id), ActionChunk, self._chunk),
                       Subscriber(session, keys.robot_status(robot_id), RobotStatus, self._status),
@@ -88,7 +88,7 @@ class LiveView:
                 image = (rr.EncodedImage(contents=enc.data, media_type=f"image/{enc.format}") if enc is not None
                          else rr.Image(np.asarray(obs.images[name])))
                 self._rec.log(f"{r}/camera/{name}", image)
-            self.logged += 1
+            self.logged[r, "obs"] += 1
 
     def _chunk(self, chunk: ActionChunk, key: str) -> None:
         with self._lock:
@@ -97,7 +97,7 @@ class LiveView:
                                                                        dim_names=("step", "joint")))
             self._rec.log(f"{chunk.robot_id}/chunk/inference_ms",
                           rr.Scalars((chunk.header.stamp_ns - chunk.obs_stamp_ns) / 1e6))
-            self.logged += 1
+            self.logged[chunk.robot_id, "chunk"] += 1
 
     def _status(self, status: RobotStatus, key: str) -> None:
         with self._lock:
@@ -106,7 +106,7 @@ class LiveView:
             self._modes[status.robot_id] = status.mode
             self._at(status.tick, status.header.stamp_ns)
             self._rec.log(f"{status.robot_id}/mode", rr.TextLog(f"mode {status.mode}", level="INFO"))
-            self.logged += 1
+            self.logged[status.robot_id, "mode"] += 1
 
     def _takeover(self, ev: TakeoverEvent, key: str) -> None:
         text = f"{ev.kind} operator={ev.operator_id or '-'} from={ev.header.source}" + (
@@ -115,16 +115,14 @@ class LiveView:
             self._rec.set_time("stamp", timestamp=np.datetime64(int(ev.header.stamp_ns), "ns"))
             level = "WARN" if ev.kind == "rejected" else "INFO"
             self._rec.log(f"{ev.robot_id}/takeover", rr.TextLog(text, level=level))
-            self.logged += 1
+            self.logged[ev.robot_id, "takeover"] += 1
 
     def close(self, timeout: float = 10.0) -> None:
         for s in self._subs:
             s.close()
         with self._lock:
-            t0 = time.monotonic()
             self._rec.flush(timeout_sec=timeout)
             self._rec.disconnect()
-            self.flush_s = time.monotonic() - t0
 
 
 def entity_rows(path: str | Path) -> dict[str, int]:

@@ -2,12 +2,14 @@
 
     report = ReportRun(folder, session, keys, command, task)   # before the services start (sees every chunk)
     report.finale(robot, results, teleop=..., align_url=..., stop=stop)   # after the episodes, services still up
+                                                                          # (finale_for(...) is the launcher's)
     report.write(data about the services and how the run ended)           # after the services stopped
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from pathlib import Path
@@ -17,6 +19,7 @@ from services.report.ego import ego_alignment
 from services.report.recorder import LoopRecorder
 from services.report.takeover import scripted_takeover
 from services.report.writer import RunData, write_report
+from services.supervisor import Supervisor
 from shared.keys import Keys
 
 log = logging.getLogger("ew2d.launcher")
@@ -93,3 +96,36 @@ class ReportRun:
         path = write_report(self.folder, run)
         log.info("report written to %s in %.2f s", path, time.perf_counter() - t0)
         return path
+
+
+def ready_url(sup: Supervisor, name: str, stop: threading.Event, timeout: float = 60.0) -> str | None:
+    """The URL of a supervised service once it printed READY (waiting up to ``timeout``); None when not run."""
+    child = sup.children.get(name)
+    deadline = time.monotonic() + timeout
+    while child is not None and not child.url and time.monotonic() < deadline and not stop.is_set():
+        stop.wait(0.05)
+    if child is None:
+        return None
+    return child.url or None
+
+
+def fresh_operator(sup: Supervisor, stop: threading.Event, timeout: float = 60.0) -> str:
+    """teleop restarted with ``--auto-request``, so that its synthetic operator replays its episode anew from the
+    robot's current command (the replay runs once from teleop's start) and, having no buttons, lines up with the
+    robot, hands included, before it engages (paper Appendix A, pre-alignment); its URL once it is READY."""
+    log.info("report: restarting teleop with --auto-request for the scripted takeover (a fresh synthetic operator)")
+    sup.restart("teleop", ("--auto-request",))
+    return ready_url(sup, "teleop", stop, timeout) or ""
+
+
+def finale_for(report: ReportRun, sup: Supervisor, teleop_args: list[str], stop: threading.Event,
+               hold_s: float) -> Callable[[str, list[dict]], None]:
+    """The ``after`` of the episodes: the report's scripted takeover (synthetic operator only) and ego frame."""
+    def run(robot: str, results: list[dict]) -> None:
+        synthetic = "synthetic" in teleop_args or os.environ.get("EW2D_TELEOP_SOURCE") == "synthetic"
+        why = ("teleop is not running" if "teleop" not in sup.children else
+               "no expert store for teleop's synthetic operator (--expert-store / EW2D_TELEOP_EXPERT_STORE); "
+               "teleop listens for OperatorInput on the bus" if not synthetic else "")
+        report.finale(robot, results, teleop=None if why else (lambda: fresh_operator(sup, stop)), teleop_why=why,
+                      align_url=ready_url(sup, "alignment", stop), stop=stop, hold_s=hold_s)
+    return run

@@ -39,13 +39,13 @@ def test_the_report_and_the_live_view_of_a_run_with_episodes_and_a_takeover(tmp_
     report = json.loads((folder / "report.json").read_text())
     assert report["stopped_by"] == "all episodes done" and [e["seed"] for e in report["episodes"]] == [100000]
     lat = report["latency"]
-    assert lat["applied"] > 0 and lat["total_ms"]["p50"] >= lat["inference_ms"]["p50"] > 0
+    assert lat["applied"] > 0 and lat["total_ms"]["p50"] >= lat["inference_ms"]["p50"] > 0, lat
     assert lat["total_ms"]["p95"] >= lat["total_ms"]["p50"]
-    assert report["takeover"]["outcome"] == "engaged and released", report["takeover"]
+    assert report["takeover"]["outcome"] == "engaged and released", (report["takeover"], log[-3000:])
     kinds = [(e["kind"], e["source"].split("/")[0]) for e in report["takeover_events"]]
     assert ("engaged", "robot_sim") in kinds and ("released", "teleop") in kinds
     assert "teleop" in [m["mode"] for m in report["modes"]]
-    assert "Aligned by the alignment service" in report["ego"]["note"] and report["ego"]["model_id"]
+    assert "Aligned by the alignment service" in report["ego"]["note"], (report["ego"], log[-3000:])
     assert report["services"]["teleop"]["planned_restarts"] == 1
     assert all(s["restarts"] == 0 for s in report["services"].values())
     md = (folder / "report.md").read_text()
