@@ -7,4 +7,6 @@
     http.py      stdlib HTTP helpers (JSON calls, one multipart POST)
     plots.py     the PNGs (matplotlib, Agg)
     writer.py    report.md + report.json
+    run.py       ReportRun (gathers the parts while the launcher runs, writes at the end) and the launcher's finale
+                 after the episodes (teleop restarted for the scripted takeover, the ego frame)
 """
