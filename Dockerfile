@@ -20,4 +20,6 @@ COPY robot_model ./robot_model
 # the shipped GeoFormer model (the alignment service's default); a pip install has no models/ beside the package
 COPY models ./models
 ENV EW2D_ALIGN_MODEL_DIR=/app/models
+# and the shipped policy (the inference service's default when the file exists; "none" serves a fresh model)
+ENV EW2D_INFER_CHECKPOINT=/app/models/policy-default.safetensors
 RUN pip install ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} ".${EXTRAS:+[$EXTRAS]}"

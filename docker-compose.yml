@@ -16,7 +16,8 @@ services:
   robot_sim:
     build: {context: ., args: {EXTRAS: robot_sim}}
     command: python -m services.robot_sim --host 0.0.0.0 --port 8020
-    environment: {<<: *bus, EW2D_ROBOT_ROBOT_ID: robot0}
+    # rendered at the resolution the shipped policy (models/policy-default.safetensors) was trained at
+    environment: {<<: *bus, EW2D_ROBOT_ROBOT_ID: robot0, EW2D_ROBOT_IMAGE_HEIGHT: "96", EW2D_ROBOT_IMAGE_WIDTH: "128"}
     ports: ["127.0.0.1:8020:8020"]
     cap_add: [SYS_NICE]  # real-time priority for the 30 Hz control thread (falls back with a warning without it)
     depends_on: [router]

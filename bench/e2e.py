@@ -146,7 +146,7 @@ class Stack:
     def __init__(self, args):
         self.port, self.args, self.rec = free_port(), args, None
         self.env = bus_env(self.port)
-        ckpt_env = {} if args.checkpoint is None else {"EW2D_INFER_CHECKPOINT": args.checkpoint}
+        ckpt_env = {"EW2D_INFER_CHECKPOINT": args.checkpoint or "none"}
         self.camera_env = policy_camera_env(ckpt_env)
         self.services: dict[str, Service] = {}
 
@@ -159,7 +159,7 @@ class Stack:
                           "--status-hz", "30", "--stop-after-s", "30", name="robot_sim",
                           env={**self.env, **self.camera_env, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"})
         else:
-            ck = () if a.checkpoint is None else ("--checkpoint", a.checkpoint)
+            ck = ("--checkpoint", "none" if a.checkpoint is None else a.checkpoint)
             svc = Service("services.inference", *ck, "--no-http", "--device", "cpu", "--instance", "bench",
                           name="inference", env=self.env)
         self.services[name] = svc
@@ -208,7 +208,7 @@ def pct(xs, q) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=12.0, help="latency window once the policy drives")
-    ap.add_argument("--checkpoint", default=None, help="policy checkpoint (default: the inference service's)")
+    ap.add_argument("--checkpoint", default=None, help="policy checkpoint (default: none, a fresh cpu-small model)")
     ap.add_argument("--camera-hz", type=float, default=30.0)
     ap.add_argument("--bad-inputs", type=int, default=500)
     ap.add_argument("--no-faults", action="store_true")
@@ -217,7 +217,7 @@ def main() -> None:
     stack = Stack(args)
     out = {"cpu_count": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2),
            "image_hw": [int(v) for v in stack.camera_env.values()] or [240, 320], "camera_hz": args.camera_hz,
-           "checkpoint": args.checkpoint or "inference default"}
+           "checkpoint": args.checkpoint or "none (fresh cpu-small)"}
     try:
         for name in ("router", "robot_sim", "inference"):
             stack.start(name)

@@ -105,7 +105,7 @@ def main() -> None:
     server = None
     try:
         server = start(["-m", "services.inference", "--port", str(hport), "--ws-port", "0", "--seed", "0",
-                        "--instance", "bench"], env)
+                        "--instance", "bench", "--checkpoint", "none"], env)
         ready(server)
         policy = LocalModelPolicy.fresh("cpu-small", seed=0, device="cpu")
         seq = [0]

@@ -33,7 +33,7 @@ def _chunks_flow(bus_port: int, robot_id: str, timeout: float = 30.0) -> ActionC
 
 def test_http_first_router_later_then_router_restart():
     bus_port, http_port = free_port(), free_port()
-    server = spawn("services.inference", "--port", str(http_port), "--instance", "resilient",
+    server = spawn("services.inference", "--port", str(http_port), "--instance", "resilient", "--checkpoint", "none",
                    env=router_env(bus_port))
     router = None
     try:

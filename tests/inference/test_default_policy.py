@@ -32,3 +32,33 @@ def test_launcher_sets_robot_sim_to_the_policy_resolution(tmp_path):
     assert launcher.policy_camera_env({"EW2D_INFER_CHECKPOINT": "none"}) == {}
     (tmp_path / "bad.safetensors").write_bytes(b"not a checkpoint")
     assert launcher.policy_camera_env({"EW2D_INFER_CHECKPOINT": str(tmp_path / "bad.safetensors")}) == {}
+
+
+def test_the_shipped_policy_is_served_by_default(tmp_path):
+    """The committed models/policy-default.safetensors: a real server started with no --checkpoint serves it."""
+    import json
+
+    import httpx
+    import numpy as np
+
+    from tests.conftest import free_port, spawn, stop, wait_line
+    from training.policy import load_checkpoint
+
+    assert inference_settings.DEFAULT_POLICY.is_file(), "the shipped policy is missing from models/"
+    ck = load_checkpoint(inference_settings.DEFAULT_POLICY)
+    assert ck.extra["trained"] is True and ck.model.num_parameters() * 4 < 20 << 20
+    h, w = ck.config.camera_hw
+    port = free_port()
+    server = spawn("services.inference", "--no-zenoh", "--port", str(port), "--ws-port", "0", "--device", "cpu")
+    try:
+        wait_line(server, "READY", timeout=90)
+        health = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=10).json()
+        assert health["trained"] is True
+        rng = np.random.default_rng(0)
+        body = {"state": ck.stats.q_mean.tolist(), "prompt": "open the box and put the toy on the pad",
+                "images": {c: rng.integers(0, 255, (h, w, 3)).tolist() for c in ck.config.cameras}}
+        r = httpx.post(f"http://127.0.0.1:{port}/v1/act", json=body, timeout=30)
+        assert r.status_code == 200, r.text
+        assert np.asarray(json.loads(r.content)["actions"]).shape == (50, 24)
+    finally:
+        stop(server)

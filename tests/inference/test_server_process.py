@@ -33,7 +33,7 @@ def stack(tmp_path_factory):
     hport, wsport = free_port(), free_port()
     ckpt = tmp_path_factory.mktemp("ckpt")
     server = spawn("services.inference", "--port", str(hport), "--ws-port", str(wsport), "--api-key", KEY,
-                   "--instance", "inf-test", "--checkpoint-root", str(ckpt), env=env)
+                   "--instance", "inf-test", "--checkpoint", "none", "--checkpoint-root", str(ckpt), env=env)
     try:
         line = wait_line(server, "READY")
         assert line.split() == ["READY", f"http://127.0.0.1:{hport}", f"ws://127.0.0.1:{wsport}"]

@@ -42,7 +42,7 @@ def test_policy_then_takeover_then_release_to_the_policy_then_a_killed_operator(
         wait_line(procs[0], "READY")
         procs.append(spawn("services.robot_sim", "--robot-id", ROBOT, "--task", "pick_place", "--camera-hz", "10",
                            "--port", "0", "--status-hz", "30", env=env))
-        procs.append(spawn("services.inference", "--port", "0", env=env))
+        procs.append(spawn("services.inference", "--port", "0", "--checkpoint", "none", env=env))
         wait_line(procs[1], "READY", timeout=120)
         wait_line(procs[2], "READY", timeout=120)
         with client(f"tcp/127.0.0.1:{port}", ROBOT) as (session, col):
