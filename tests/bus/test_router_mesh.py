@@ -58,9 +58,9 @@ def test_a_publisher_on_router_b_reaches_a_subscriber_on_router_a():
         try:
             _exchange(router_env(pa), router_env(pb))
         finally:
-            assert stop(rb) == 0
+            assert stop(rb, timeout=30) == 0
     finally:
-        assert stop(ra) == 0
+        assert stop(ra, timeout=30) == 0
 
 
 @pytest.mark.timeout(120)
@@ -78,6 +78,6 @@ def test_a_mesh_with_mutual_tls_and_the_acl_on_both_routers(tmp_path):
 
             _exchange(client(pa, "robot0"), client(pb, "teleop"))
         finally:
-            assert stop(rb) == 0
+            assert stop(rb, timeout=30) == 0
     finally:
-        assert stop(ra) == 0
+        assert stop(ra, timeout=30) == 0

@@ -52,7 +52,7 @@ def secure_router(pki):
         wait_line(proc, "READY", 60)
         yield port
     finally:
-        assert stop(proc) == 0
+        assert stop(proc, timeout=30) == 0
 
 
 def test_a_driver_reaches_the_robot_and_an_unauthorised_command_never_arrives(pki, secure_router):

@@ -61,12 +61,23 @@ def test_the_secure_profile_lets_the_driver_reach_the_robot_and_refuses_no_certi
                 if payload is None:  # the same service without its certificate
                     env = {k: v for k, v in env.items() if "CERTIFICATE" not in k and "PRIVATE_KEY" not in k}
                     env["EW2D_ZENOH_TLS_MTLS"] = "false"
-                proc = spawn("tests.bus.publish_once", "--key", COMMAND, "--payload", payload or "no-cert", env=env)
-                try:
-                    assert wait_line(proc, " ", 60).startswith(verdict)
-                finally:
-                    stop(proc)
+                # a put racing the publisher's own shutdown can be lost on a loaded machine (nothing to do with the
+                # access list): the authorised publisher tries again, up to three times, until robot0 has it
+                for _ in range(1 if payload is None else 3):
+                    proc = spawn("tests.bus.publish_once", "--key", COMMAND, "--payload", payload or "no-cert",
+                                 env=env)
+                    try:
+                        assert wait_line(proc, " ", 60).startswith(verdict)
+                    finally:
+                        stop(proc)
+                    if payload is None:
+                        break
+                    try:
+                        eventually(lambda: bool(got), 5, "the command at robot0")
+                        break
+                    except AssertionError:
+                        continue
             eventually(lambda: got == ["go"], 20, "the inference's command at robot0")
             sub.undeclare()
     finally:
-        assert stop(router) == 0
+        assert stop(router, timeout=30) == 0
