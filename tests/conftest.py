@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import queue
-import socket
 import subprocess
 import sys
 import threading
@@ -16,21 +15,13 @@ from typing import Callable, TypeVar
 import pytest
 
 from shared.bus import BusSettings, EmbeddedRouter, open_session
+from training.processes import bus_env, free_port  # noqa: F401 (free_port is part of this module's helpers)
 
 REPO = Path(__file__).resolve().parents[1]
 T = TypeVar("T")
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def router_env(port: int) -> dict[str, str]:
-    """Bus settings of a client of the router on 127.0.0.1:``port`` (every process test has its own port)."""
-    return {"EW2D_ZENOH_MODE": "client", "EW2D_ZENOH_CONNECT": f"tcp/127.0.0.1:{port}",
-            "EW2D_ZENOH_MULTICAST": "false"}
+router_env = bus_env  # bus settings of a client of the router on 127.0.0.1:port (each process test has its own)
 
 
 def eventually(predicate: Callable[[], T], timeout: float, what: str, interval: float = 0.05) -> T:

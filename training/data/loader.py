@@ -31,6 +31,15 @@ from training.data.mixes import check_weights
 from training.policy.stats import NormStats
 
 
+def uniform_frames(rng: np.random.Generator, episodes: np.ndarray, cum_steps: np.ndarray,
+                   n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` (episode, step) pairs drawn uniformly over every frame of ``episodes`` (``cum_steps``: the cumulative
+    step counts of those episodes), so a long episode gives proportionally more windows."""
+    flat = rng.integers(0, cum_steps[-1], size=n)
+    j = np.searchsorted(cum_steps, flat, side="right")
+    return episodes[j], flat - np.concatenate([[0], cum_steps[:-1]])[j]
+
+
 class MixSampler:
     """Draws window starts (episode position, step) by per-source weights; seeded and reproducible."""
 
@@ -55,11 +64,7 @@ class MixSampler:
         ep, step = np.empty(n, np.int64), np.empty(n, np.int64)
         for k, s in enumerate(self.sources):
             sel = np.flatnonzero(src == k)
-            cum = self._cum[s]
-            flat = self.rng.integers(0, cum[-1], size=len(sel))  # uniform over the source's frames
-            j = np.searchsorted(cum, flat, side="right")
-            ep[sel] = self._eps[s][j]
-            step[sel] = flat - np.concatenate([[0], cum[:-1]])[j]
+            ep[sel], step[sel] = uniform_frames(self.rng, self._eps[s], self._cum[s], len(sel))
         return src, ep, step
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from training.data.catalog import EpisodeCatalog
+from training.data.loader import uniform_frames
 from training.data.mixes import check_weights
 
 
@@ -54,11 +55,9 @@ class StratifiedBatches:
         rng = np.random.Generator(np.random.PCG64([self.seed, int(k)]))
         eps, steps, srcs = [], [], []
         for s, n in per_source_counts(self.weights, self.batch_size, k).items():
-            cum = self._cum[s]
-            flat = rng.integers(0, cum[-1], size=n)
-            j = np.searchsorted(cum, flat, side="right")
-            eps.append(self._eps[s][j])
-            steps.append(flat - np.concatenate([[0], cum[:-1]])[j])
+            e, t = uniform_frames(rng, self._eps[s], self._cum[s], n)
+            eps.append(e)
+            steps.append(t)
             srcs += [s] * n
         perm = rng.permutation(self.batch_size)
         return np.concatenate(eps)[perm], np.concatenate(steps)[perm], [srcs[i] for i in perm]
