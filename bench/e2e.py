@@ -1,7 +1,7 @@
 """End-to-end benchmark of the running loop: router + robot_sim (MuJoCo, three cameras) + inference, every one a
 real OS process on loopback, then a short fault pass.
 
-    .venv/bin/python bench/e2e.py [--seconds 12] [--checkpoint PATH|none] [--camera-hz 30] [--bad-inputs 500]
+    .venv/bin/python bench/e2e.py [--seconds 12] [--checkpoint PATH|none] [--camera-hz 30] [--render-threads 1] [--bad-inputs 500]
 
 Latency, from the messages' own stamps (one machine, one clock):
   - obs -> chunk:   chunk.header.stamp_ns (inference publishes it) - chunk.obs_stamp_ns (the observation it answers)
@@ -15,7 +15,7 @@ Fault pass (each must end with the policy driving again, no service restarted un
 malformed payloads on every robot / inference topic and the episode queryable; kill -9 inference + a new
 process; kill -9 router + a new one on the same port. The robot's safe stop is set to 30 s so the restarts fall
 in its hold (a stopped robot waits for a reset; the inference service does not serve it, by design).
-Target: obs -> command p95 <= 80 ms on this CPU. Last line: one JSON object of the figures.
+Default policy: the shipped checkpoint (what the main job serves). Target: obs -> command p95 <= 80 ms on this CPU. Last line: one JSON object of the figures.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from tools.bad_payloads import flood_payloads  # noqa: E402
 from training.processes import Service, bus_env  # noqa: E402
 
 ROBOT, KEYS, DT = "bench0", Keys(), 1 / 30
+DEFAULT_CKPT = Path("models/policy-default.safetensors")
 Z = np.zeros(24)
 
 
@@ -156,7 +157,8 @@ class Stack:
             svc = Service("shared.bus", "--listen", f"tcp/127.0.0.1:{self.port}", name="router")
         elif name == "robot_sim":
             svc = Service("services.robot_sim", "--robot-id", ROBOT, "--camera-hz", str(a.camera_hz), "--no-http",
-                          "--status-hz", "30", "--stop-after-s", "30", name="robot_sim",
+                          "--status-hz", "30", "--stop-after-s", "30", "--render-threads", str(a.render_threads),
+                          name="robot_sim",
                           env={**self.env, **self.camera_env, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"})
         else:
             ck = ("--checkpoint", "none" if a.checkpoint is None else a.checkpoint)
@@ -208,8 +210,12 @@ def pct(xs, q) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=12.0, help="latency window once the policy drives")
-    ap.add_argument("--checkpoint", default=None, help="policy checkpoint (default: none, a fresh cpu-small model)")
+    ap.add_argument("--checkpoint", default=str(DEFAULT_CKPT) if DEFAULT_CKPT.exists() else None,
+                    help="policy checkpoint, or none for a fresh cpu-small model (default: the shipped policy, "
+                         "which the main job serves, when the checkout has it)")
     ap.add_argument("--camera-hz", type=float, default=30.0)
+    ap.add_argument("--render-threads", type=int, default=1,
+                    help="robot_sim's software-rasteriser threads (0: Mesa's default, one per core)")
     ap.add_argument("--bad-inputs", type=int, default=500)
     ap.add_argument("--no-faults", action="store_true")
     ap.add_argument("--startup-timeout", type=float, default=180.0)
@@ -217,7 +223,8 @@ def main() -> None:
     stack = Stack(args)
     out = {"cpu_count": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2),
            "image_hw": [int(v) for v in stack.camera_env.values()] or [240, 320], "camera_hz": args.camera_hz,
-           "checkpoint": args.checkpoint or "none (fresh cpu-small)"}
+           "checkpoint": args.checkpoint or "none (fresh cpu-small)",
+           "render_threads": args.render_threads}
     try:
         for name in ("router", "robot_sim", "inference"):
             stack.start(name)

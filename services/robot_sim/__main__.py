@@ -33,6 +33,9 @@ def mujoco_robot(settings: RobotSimSettings) -> RobotInterface:
     """The simulator backend configured from the service settings."""
     from services.robot_sim.config import SimConfig  # noqa: PLC0415 (mujoco only when the service runs)
     from services.robot_sim.mujoco_robot import MujocoRobot  # noqa: PLC0415
+    from services.robot_sim.rendering import limit_raster_threads  # noqa: PLC0415
+
+    limit_raster_threads(settings.render_threads)
 
     extra = {} if settings.physics_dt is None else {"physics_dt": settings.physics_dt}
     cfg = SimConfig(robot_id=settings.robot_id, task=settings.task, seed=settings.seed, objects=settings.objects,

@@ -32,6 +32,16 @@ class Snapshot:
         return cls(data.qpos.copy(), data.mocap_pos.copy(), data.mocap_quat.copy(), float(data.time))
 
 
+def limit_raster_threads(n: int, env: dict | None = None) -> str | None:
+    """Cap Mesa's software rasteriser (llvmpipe / softpipe) at ``n`` threads by setting ``LP_NUM_THREADS``
+    unless the environment already sets it (the user's choice wins); ``n`` = 0 leaves Mesa's default (one thread
+    per core). Takes effect for GL contexts created after the call. Returns the value now in force, if any."""
+    env = os.environ if env is None else env
+    if n > 0 and "LP_NUM_THREADS" not in env:
+        env["LP_NUM_THREADS"] = str(int(n))
+    return env.get("LP_NUM_THREADS")
+
+
 def _gl_context_class(backend: str):
     """The GLContext class of ``backend``, falling back to the other headless backend."""
     errors = []

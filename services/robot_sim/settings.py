@@ -32,6 +32,10 @@ class RobotSimSettings(BaseSettings):
     physics_dt: Annotated[float, Field(gt=0.0)] | None = None  # None: the simulator's default
     render: bool = True
     gl_backend: Literal["egl", "osmesa"] = "egl"
+    # Mesa's software rasteriser (llvmpipe, used where there is no GPU) starts one thread per core; next to the
+    # policy on a small CPU that contention doubles obs->chunk latency. 0: Mesa's default. An LP_NUM_THREADS
+    # already in the environment wins. Ignored by GPU drivers.
+    render_threads: Annotated[int, Field(ge=0, le=256)] = 1
     hold_after_s: Annotated[float, Field(ge=0.0)] = 0.2  # no fresh command this long -> hold the last safe one
     stop_after_s: Annotated[float, Field(gt=0.0)] = 1.0  # ... this long -> safe stop
     rate_scale: Annotated[float, Field(gt=0.0, le=10.0)] = 1.0  # x shared.action_layout.MAX_RATE per step
