@@ -112,3 +112,44 @@ def test_failed_demonstrations_are_left_out(stores, tmp_path):
     kept = train_stage(cfg.with_(drop_failed=False), [stores / "r", tmp_path / "failed"], tmp_path / "run2",
                        progress=False, device="cpu")
     assert load_checkpoint(kept["checkpoint"]).extra["frames_per_source"] == {"R": 70}
+
+
+def test_an_error_mid_run_saves_the_steps_done(stores, tmp_path, monkeypatch):
+    """A dead DataLoader worker (or any error in the loop) ends the run at a saved, resumable state of the steps
+    it completed, and the resumed run ends bit-identical to an uninterrupted one."""
+    import training.train.trainer as trainer
+
+    cfg = get_train_config("test-tiny-stage3")  # save_every 2: an error after step 3 would lose step 3
+    data = [stores / "r"]
+    straight = train_stage(cfg, data, tmp_path / "a", progress=False, device="cpu")
+    real_step, calls = trainer._step, {"n": 0}
+
+    def failing(*a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise RuntimeError("DataLoader worker (pid 1234) is killed by signal: Terminated.")
+        return real_step(*a, **kw)
+
+    monkeypatch.setattr(trainer, "_step", failing)
+    with pytest.raises(RuntimeError, match="killed by signal"):
+        train_stage(cfg, data, tmp_path / "b", progress=False, device="cpu")
+    assert load_checkpoint(tmp_path / "b" / "policy.safetensors").extra["step"] == 3
+    monkeypatch.setattr(trainer, "_step", real_step)
+    resumed = train_stage(cfg, data, tmp_path / "b", progress=False, device="cpu")
+    assert resumed["step"] == straight["step"] == cfg.steps
+    a, b = _weights(tmp_path / "a" / "policy.safetensors"), _weights(tmp_path / "b" / "policy.safetensors")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_resume_drops_log_rows_past_the_saved_state(stores, tmp_path):
+    """Rows logged after the last save (a run killed between saves) are trained again on resume: the log keeps
+    each step once, in order, and a torn last line is dropped."""
+    cfg = get_train_config("test-tiny-stage3")
+    run = tmp_path / "r"
+    train_stage(cfg, [stores / "r"], run, until_step=2, progress=False, device="cpu")
+    log = run / "metrics.jsonl"
+    log.write_text(log.read_text() + json.dumps({"step": 3, "loss": 9.0}) + "\n" + '{"step": 4, "lo')
+    train_stage(cfg, [stores / "r"], run, progress=False, device="cpu")
+    steps = [json.loads(x)["step"] for x in log.read_text().splitlines()]
+    assert steps == list(range(1, cfg.steps + 1))
+    assert 9.0 not in [json.loads(x)["loss"] for x in log.read_text().splitlines()]

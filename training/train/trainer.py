@@ -18,6 +18,7 @@ import copy
 import dataclasses
 import json
 import logging
+import os
 import signal
 import time
 from collections.abc import Sequence
@@ -162,6 +163,8 @@ def _train(cfg, data, run: Path, init, dev, d: Dist, max_minutes, until_step, pr
     k, t0, losses, wall0 = start, time.monotonic(), [], float(info.get("wall_s", 0.0))
     if d.main:
         run.mkdir(parents=True, exist_ok=True)
+        _truncate_metrics(run / METRICS, start)
+    saved = start
     try:
         for batch in loader:
             loss, gnorm, lr = _step(cfg, net, model, opt, batch, k, rows, d)
@@ -178,8 +181,17 @@ def _train(cfg, data, run: Path, init, dev, d: Dist, max_minutes, until_step, pr
             if k % cfg.save_every == 0 or k == stop_at or out_of_time or stop_flag["stop"]:
                 info["wall_s"] = wall0 + time.monotonic() - t0
                 _save(cfg, run, k, model, ema, opt, info, d)
+                saved = k
             if out_of_time or stop_flag["stop"]:
                 break
+    except BaseException:
+        # a dead DataLoader worker (e.g. a SIGTERM meant for the run that hit the worker too), Ctrl-C or a bad
+        # batch: keep the steps done since the last save. Single-process only: a DDP peer may not reach the barrier.
+        if not d.enabled and k > saved:
+            info["wall_s"] = wall0 + time.monotonic() - t0
+            _save(cfg, run, k, model, ema, opt, info, d)
+            log.warning("%s: stopped by an error at step %d; saved a resumable state there", run, k)
+        raise
     finally:
         bar.close()
         if old is not None:
@@ -211,6 +223,27 @@ def _step(cfg, net, model, opt, batch, k, rows, d: Dist) -> tuple[float, float, 
     opt.step()
     value = all_reduce_sum(scaled.detach().to(torch.float64).cpu(), d) / d.world
     return float(value), gnorm, lr
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Drop the log rows past ``step`` (logged after the state a run resumes from; they are trained again), so a
+    resumed run's log has each step once. Written atomically; a torn last line is dropped too."""
+    if not path.is_file():
+        return
+    keep, changed = [], False
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+            ok = int(row["step"]) <= step
+        except (ValueError, KeyError, TypeError):
+            ok = False
+        if ok:
+            keep.append(line)
+        changed |= not ok
+    if changed:
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text("".join(x + "\n" for x in keep))
+        os.replace(tmp, path)
 
 
 def _log_metrics(run: Path, k: int, losses: list[float], lr: float, gnorm: float, wall_s: float) -> None:
