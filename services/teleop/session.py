@@ -62,6 +62,8 @@ class SessionConfig:
     realign_after_s: float = 1.0  # auto_request only: re-anchor a preview misaligned this long
     retry_after_s: float = 1.0  # after a rejection or an unanswered request
     reply_timeout_s: float = 1.0  # a request unanswered this long is given up (counted)
+    request_wait_s: float = 1.0  # an operator's request waits this long for a usable preview (input held, no
+    # robot command yet), then expires with a reason (counted): never dropped silently
     anchor_timeout_s: float = 0.5  # no teleop-mode observation this long after engaged: anchor at the latest one
     button_threshold: float = 0.5  # a button value at or above this is pressed
     dt: float = al.CONTROL_DT  # the robot's control period
@@ -102,6 +104,7 @@ class TakeoverSession:
         self._retry_at = -np.inf
         self._anchor_after = 0  # observation count at ``engaged``
         self._realign = False  # the next preview anchors hands too (auto_request's line-up)
+        self._request_since: float | None = None  # an operator's request not yet sent (HTTP / button)
         self._wishes: collections.deque[str] = collections.deque()  # "request" / "release" (any thread)
         self._events: collections.deque[tuple[str, str]] = collections.deque()  # robot decisions (any thread)
         self._buttons: dict[str, bool] = {}
@@ -140,6 +143,7 @@ class TakeoverSession:
             events, self._events = list(self._events), collections.deque()
             robot, obs_count, self._mode = self.robot_command, self._obs_count, self.robot_mode
         wishes += self._pressed(d.packet)
+        self._keep_request(wishes, now)
         out: list[tuple[str, str]] = []
         for kind, reason in events:
             self._robot_decided(kind, reason, now, obs_count)
@@ -178,6 +182,7 @@ class TakeoverSession:
                 self._enter("preview", now)
             if self.phase == "preview" and robot is not None and self._should_request(wishes, robot, now):
                 self.counters["requests"] += 1
+                self._request_since = None
                 self._enter("requested", now)
                 out.append(("request", ""))
             if waiting and self.phase == "requested":  # the robot judges the preview sent with the request; a
@@ -203,7 +208,7 @@ class TakeoverSession:
     def _should_request(self, wishes: list[str], robot: np.ndarray, now: float) -> bool:
         if self.calibration.running:
             return False  # the hand is turning about the wrist: not an operator ready to take over
-        if "request" in wishes:
+        if self._request_since is not None:
             return True
         c = self.config
         if not c.auto_request or now < self._retry_at:
@@ -215,6 +220,22 @@ class TakeoverSession:
             self._realign = True
             self._enter("idle", now)
         return False
+
+    def _keep_request(self, wishes: list[str], now: float) -> None:
+        """An operator's request (HTTP or the engage button) stays pending until a tick with a usable preview sends
+        it: one landing on a tick where the input is held or the preview is not up yet is not lost. A release
+        cancels it; past ``request_wait_s`` it expires, counted, with the reason in ``last_reason``."""
+        if "request" in wishes and self._request_since is None:
+            self._request_since = now
+        if self._request_since is None:
+            return
+        if "release" in wishes or self.phase in HELD:
+            self._request_since = None
+        elif now - self._request_since > self.config.request_wait_s:
+            self._request_since = None
+            self.counters["requests_expired"] += 1
+            self.last_reason = (f"request expired: no usable operator input or robot command for "
+                                f"{self.config.request_wait_s:.1f} s (phase {self.phase})")
 
     def _robot_decided(self, kind: str, reason: str, now: float, obs_count: int) -> None:
         self.counters[f"robot_{kind}"] += 1

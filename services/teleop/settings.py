@@ -43,6 +43,7 @@ class TeleopSettings(BaseSettings):
     hand_tolerance: Annotated[float, Field(gt=0.0)] = 0.35  # normalised
     retry_after_s: Annotated[float, Field(ge=0.0)] = 1.0  # after a rejection
     reply_timeout_s: Annotated[float, Field(gt=0.0)] = 1.0  # an unanswered request is given up
+    request_wait_s: Annotated[float, Field(gt=0.0)] = 1.0  # a request waits this long for usable input, then expires
     # input hygiene (services.teleop.hygiene_config.HygieneConfig)
     max_arrival_age_s: Annotated[float, Field(gt=0.0)] = 0.05
     max_device_age_s: Annotated[float, Field(gt=0.0)] = 0.1
@@ -76,6 +77,7 @@ class TeleopSettings(BaseSettings):
                              hand_tolerance=self.hand_tolerance, auto_request=self.auto_request,
                              realign_after_s=self.realign_after_s,
                              retry_after_s=self.retry_after_s, reply_timeout_s=self.reply_timeout_s,
+                             request_wait_s=self.request_wait_s,
                              dt=self.control_dt,
                              calibration_file=None if self.calibration_file is None else str(self.calibration_file))
 

@@ -246,3 +246,44 @@ def test_engaged_commands_never_move_faster_than_the_robot_allows():
     assert np.all(steps <= 0.99 * al.MAX_RATE * al.CONTROL_DT + 1e-12)
     assert cmds[-1][al.LEFT_HAND].min() > start[al.LEFT_HAND].max() + 0.3  # it got there, at the rate limit
     assert rig.session.counters["rate_limited"] > 0
+
+
+def test_a_request_on_a_held_input_tick_is_sent_when_the_input_is_usable_again():
+    """POST /v1/takeover landing while input hygiene holds the input (a tracking gap) is kept, not dropped: the
+    first tick with a usable preview sends it."""
+    rig = Rig()
+    rig.to_preview()
+    for _ in range(6):  # past the gap budget: the input is held
+        rig.tick(send=False)
+    assert rig.session.hygiene.gate.state == "hold"
+    rig.session.request()
+    outs = [rig.tick(send=False) for _ in range(2)] + [rig.tick() for _ in range(4)]
+    sent = [i for i, o in enumerate(outs) if o.events == (("request", ""),)]
+    assert len(sent) == 1 and sent[0] >= 2, [o.events for o in outs]
+    assert rig.session.phase == "requested" and rig.session.counters["requests"] == 1
+    assert rig.session.counters["requests_expired"] == 0
+
+
+def test_a_request_that_cannot_be_sent_expires_with_a_reason():
+    rig = Rig(request_wait_s=0.2)
+    rig.to_preview()
+    for _ in range(6):
+        rig.tick(send=False)
+    rig.session.request()
+    outs = [rig.tick(send=False) for _ in range(8)]  # 0.27 s of held input
+    assert not any(o.events for o in outs)
+    assert rig.session.counters["requests_expired"] == 1 and "request expired" in rig.session.last_reason
+    outs = [rig.tick() for _ in range(4)]  # input back: the expired request is not sent late
+    assert not any(o.events for o in outs) and rig.session.counters["requests"] == 0
+
+
+def test_a_release_cancels_a_pending_request():
+    rig = Rig()
+    rig.to_preview()
+    for _ in range(6):
+        rig.tick(send=False)
+    rig.session.request()
+    rig.tick(send=False)
+    rig.session.release()
+    outs = [rig.tick() for _ in range(4)]
+    assert not any(o.events for o in outs) and rig.session.counters["requests"] == 0
