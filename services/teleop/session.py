@@ -245,7 +245,12 @@ class TakeoverSession:
         elif kind == "rejected" and self.phase == "requested":
             self.last_reason = f"rejected: {reason}"
             self._retry_at = now + self.config.retry_after_s
-            self._enter("preview", now)
+            if reason.startswith("not aligned"):  # the robot moved since the preview's t0 (a policy drove it):
+                self.counters["realigned"] += 1  # line the preview up with it, hands too, for the next press
+                self._realign = True
+                self._enter("idle", now)
+            else:
+                self._enter("preview", now)
         elif kind == "released" and self.phase in HELD:  # the robot let go (episode reset, another reason)
             self.last_reason = f"released by the robot: {reason}" if reason else "released by the robot"
             self._enter("idle", now)  # re-anchor the preview at the robot's new command

@@ -287,3 +287,34 @@ def test_a_release_cancels_a_pending_request():
     rig.session.release()
     outs = [rig.tick() for _ in range(4)]
     assert not any(o.events for o in outs) and rig.session.counters["requests"] == 0
+
+
+def test_a_misalignment_rejection_lines_the_preview_up_with_the_robot_for_the_next_press():
+    """Without --auto-request too: the policy moved the robot since the preview's t0, the robot rejects the request
+    as not aligned, and the next tick's preview starts at the robot's command (arms and hands, eq. (20)), so the
+    operator's second press is within the tolerances."""
+    rig = Rig()
+    rig.to_preview()
+    moved = q_robot(0.5)
+    moved[al.LEFT_HAND] = 0.8
+    rig.session.on_observation(moved, "policy")
+    rig.session.request()
+    rig.tick()
+    rig.session.on_event("rejected", "op1", "not aligned: left_j1 differs from the robot command by 0.500 rad")
+    out = rig.tick()
+    assert rig.session.phase == "preview" and rig.session.counters["realigned"] == 1
+    assert "not aligned" in rig.session.last_reason
+    np.testing.assert_allclose(out.command, al.clip(moved), atol=1e-9)
+    assert not misalignment(moved, out.command, 0.35, 0.35)
+    rig.session.request()
+    assert rig.tick().events == (("request", ""),)
+
+
+def test_other_rejections_keep_the_preview_where_it_is():
+    rig = Rig()
+    rig.to_preview()
+    rig.session.request()
+    rig.tick()
+    rig.session.on_event("rejected", "op1", "robot is held by operator 'op2'")
+    rig.tick()
+    assert rig.session.phase == "preview" and rig.session.counters["realigned"] == 0
