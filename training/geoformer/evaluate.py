@@ -2,11 +2,14 @@
 each method's aligned ego frame against the robot view of the same scene (paper Sec. IV, "Image similarity").
 
 Pairs come from ``data``: (a) synthetic planar worlds seen by a wide, moving ego camera and a fixed, narrower robot
-camera with known homographies (``synthetic_pairs``), or (b) the MuJoCo sim (``sim_pairs``) rendering the same scene
-from the moving ego camera and the robot's top camera. Methods on the same pairs: raw ego, GeoFormer, ORB+RANSAC,
-Project+Inpaint, and (synthetic only) the ground-truth warp as an upper bound.
+camera with known homographies (``synthetic_pairs``), (b) the MuJoCo sim (``sim_pairs``) rendering the same scene
+from the moving ego camera and the robot's top camera, or (c) the human-avatar task episodes (``ht_pairs``: HT, the
+real use) replayed and rendered from the ego camera and, avatar hands included, from the robot's top camera.
+Methods on the same pairs: raw ego, GeoFormer conditioned on the paired robot frame (``geoformer``) and, when the
+checkpoint stores a reference view of the pair's task, on that view (``geoformer_reference``: what dataset alignment
+does, no paired frame), ORB+RANSAC, Project+Inpaint, and (synthetic only) the ground-truth warp as an upper bound.
 
-    python -m training.geoformer.evaluate --checkpoint CKPT [--pairs synthetic|sim] [--n 16]
+    python -m training.geoformer.evaluate --checkpoint CKPT [--pairs synthetic|sim|ht] [--n 16] [--episodes 2]
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from training.device import select_device
 from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, inpaint_holes, project_inpaint
 from training.geoformer.data import sim_pairs, synthetic_pairs
+from training.geoformer.ht_pairs import HT_TASKS, ht_pairs
 
 try:  # optional: LPIPS needs the lpips package and its AlexNet weights on disk
     import lpips
@@ -84,6 +88,8 @@ def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=
         if aligner is not None:
             outs["geoformer"], T = aligner.align(ego, rob)
             outs["geoformer_inpaint"] = fill_unsupported(outs["geoformer"], ego, T)
+            if pair.get("task") in aligner.references:  # the task's reference view: no paired frame needed
+                outs["geoformer_reference"] = aligner.align(ego, aligner.references[pair["task"]])[0]
         if pair.get("T_true") is not None:
             outs["ground_truth_warp"] = Aligner.apply(ego, pair["T_true"].float()[None])
         outs["orb_ransac"], ok = orb.align(ego, rob)
@@ -103,9 +109,11 @@ def evaluate_pairs(pairs: list[dict], aligner: Aligner | None = None, lpips_net=
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", help="GeoFormer model or training checkpoint (omit: baselines only)")
-    ap.add_argument("--pairs", choices=("synthetic", "sim"), default="synthetic")
+    ap.add_argument("--pairs", choices=("synthetic", "sim", "ht"), default="synthetic")
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--seed", type=int, default=7, help="scene/head seed (training pools use seeds 0, 1, ...)")
+    ap.add_argument("--episodes", type=int, default=2, help="ht: HT episodes per task (job indices 0..)")
+    ap.add_argument("--tasks", nargs="+", default=list(HT_TASKS), help="ht: the tasks (default: %(default)s)")
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
@@ -114,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     aligner = Aligner.from_checkpoint(args.checkpoint, device) if args.checkpoint else None
     if args.pairs == "sim":
         pairs = sim_pairs(args.n, args.height, args.width, seed=args.seed)
+    elif args.pairs == "ht":
+        pairs = ht_pairs(args.n, args.height, args.width, tuple(args.tasks), episodes=args.episodes)
     else:
         pairs = synthetic_pairs(args.n, args.height, args.width, seed=args.seed)
     net, why = load_lpips(device)
