@@ -37,7 +37,8 @@ from training.geoformer.baselines import OrbRansac, project_inpaint  # noqa: E40
 from training.geoformer.checkpoint import load_model  # noqa: E402
 from training.geoformer.config import get_config  # noqa: E402
 from training.geoformer.data import synthetic_pairs  # noqa: E402
-from training.geoformer.model import FusedCascade, GeoFormer, same_size  # noqa: E402
+from training.geoformer.fused import FusedCascade  # noqa: E402
+from training.geoformer.model import GeoFormer, same_size  # noqa: E402
 from training.geoformer.sl3 import sl3_exp_series_lean  # noqa: E402
 from training.geoformer.warp import inverse_align, inverse_align_lean  # noqa: E402
 

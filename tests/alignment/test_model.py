@@ -6,7 +6,8 @@ import torch
 
 from training.geoformer.config import GeoFormerConfig, get_config
 from training.geoformer.critic import Critic
-from training.geoformer.model import FusedCascade, GeoFormer, Predictor, same_size
+from training.geoformer.fused import FusedCascade
+from training.geoformer.model import GeoFormer, Predictor, same_size
 
 
 def test_paper_architecture_shapes_and_init():

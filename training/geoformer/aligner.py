@@ -15,7 +15,8 @@ import torch
 
 from training.device import select_device
 from training.geoformer.checkpoint import load_model
-from training.geoformer.model import FusedCascade, GeoFormer
+from training.geoformer.fused import FusedCascade
+from training.geoformer.model import GeoFormer
 from training.geoformer.sl3 import sl3_exp_series_lean
 from training.geoformer.warp import inverse_align_lean
 
