@@ -128,7 +128,7 @@ class Retargeter:
             raise ValueError(f"inputs: side(s) {untracked} not tracked; cannot anchor")
         filtered = {s: self._filter(s, sides[s]) for s in al.SIDES}
         q = al.clip(q)
-        self.ik.reset()
+        self.ik.reset(q)  # the anchor's posture is the one preferred near singular configurations
         hands = {s: hand_retarget(sides[s].fingers, self.config.hands[s]) for s in al.SIDES}
         self.anchor = Anchor(
             command=q,

@@ -3,7 +3,8 @@
   calibration   the controller pivot rho by ``calibrate_pivot`` on the recording's wrist sweep (paper eq. (21),
                 Appendix A); R_a, the tracking frame -> robot world, from the headset's calibration (meta);
   retargeting   ``Retargeter`` on every pose sample: pivot correction, EMA / Slerp filter (eq. (22)), RelPose from
-                the calibration pose t0 (eq. (7)) anchored at the robot's rest pose, dual-arm IK and H_hand (eq. (8));
+                the calibration pose t0 (eq. (7)) anchored at the robot's rest pose, dual-arm IK (preferring the
+                rest posture near singular configurations, ``DEMO_POSTURE``) and H_hand (eq. (8));
   episodes      one per curated segment (``curate`` of training.data.curation; while that module is absent, the
                 whole recording on the 30 Hz timeline), each 30 Hz stamp taking the action of its pose sample and
                 the frames of its video frame; ``q_t`` = A_{t-1} (a human demo has no robot joints; at t = 0, A_0).
@@ -27,6 +28,7 @@ from services.teleop.expert_replay import OperatorGeometry
 from services.teleop.filters import FilterParams
 from services.teleop.hand import HandCalibration
 from services.teleop.poses import SideInput, quat_to_matrix
+from services.teleop.ik import DEMO_POSTURE
 from services.teleop.retarget import RetargetConfig, Retargeter
 from shared import action_layout as al
 from shared.episodes import EpisodeStore
@@ -43,9 +45,13 @@ SIGNALS_FILE = "signals.parquet"
 HZ = al.CONTROL_HZ
 
 
-def retargeter_for(recording: HumanRecording, hz: float = HZ) -> Retargeter:
+def retargeter_for(recording: HumanRecording, hz: float = HZ, posture: dict | None = None) -> Retargeter:
     """The library's retargeter, calibrated for this recording (pivot from the sweep, R_a, hand layout), stepping
-    at ``hz`` (the curation timeline)."""
+    at ``hz`` (the curation timeline). Its IK prefers the anchor's (the robot's rest) posture near singular
+    configurations (``posture``: IKConfig fields, ``DEMO_POSTURE`` by default; ``{"posture_weight": 0.0}`` is exact
+    IK): without it a person's small wrist deviations and the tracker's noise near the rest posture swing joints
+    1, 4, 5, 6 by up to a radian (docs/action_alignment_study.md)."""
+    posture = DEMO_POSTURE if posture is None else posture
     meta = recording.meta
     pivots = {}
     for side in al.SIDES:
@@ -55,7 +61,8 @@ def retargeter_for(recording: HumanRecording, hz: float = HZ) -> Retargeter:
     frame = OperatorGeometry(tracking_yaw=float(meta["geometry"]["tracking_yaw"])).robot_frame
     hand = HandCalibration.glove() if meta["tracker"]["hand"] == "glove" else HandCalibration.controller()
     config = RetargetConfig(frame=frame, hands={s: hand for s in al.SIDES}).with_dt(1.0 / hz)
-    return Retargeter(dataclasses.replace(config, filter=filter_at(1.0 / hz)), pivots=pivots)
+    config = dataclasses.replace(config, filter=filter_at(1.0 / hz), ik=dataclasses.replace(config.ik, **posture))
+    return Retargeter(config, pivots=pivots)
 
 
 def filter_at(dt: float, base: FilterParams = FilterParams()) -> FilterParams:
