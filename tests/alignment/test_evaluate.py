@@ -12,7 +12,8 @@ from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, project_depth_inpaint
 from training.geoformer.config import get_config
 from training.geoformer.data import sim_pairs, synthetic_pairs, table_homography
-from training.geoformer.evaluate import evaluate_pairs, fill_unsupported, image_metrics, load_lpips, pose_warp
+from training.geoformer.evaluate import (dynamic_mask, evaluate_pairs, fill_from_reference, fill_unsupported,
+                                        image_metrics, load_lpips, pose_warp)
 from training.geoformer.model import GeoFormer
 
 
@@ -92,3 +93,24 @@ def test_pose_warp_is_the_normalized_pixel_homography():
     ours = Aligner.apply(img, pose_warp(H, (48, 64))).astype(float)
     ref = cv2.warpPerspective(img, H, (64, 48), flags=cv2.INTER_LINEAR).astype(float)
     assert np.abs(ours - ref)[8:-8, 8:-8].mean() < 2.0
+
+
+def test_fill_from_reference_fills_only_what_eq5_leaves_empty():
+    ego = np.full((40, 60, 3), 180, np.uint8)
+    ref = np.full((40, 60, 3), 60, np.uint8)
+    T = torch.tensor([[[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]]])  # ego shrunk into the centre
+    aligned = Aligner.apply(ego, T)
+    filled = fill_from_reference(aligned, ego, T, ref)
+    assert (filled[20, 30] == 180).all() and (filled[0, 0] == 60).all()
+
+
+def test_dynamic_metrics_count_only_the_pixels_that_differ_from_the_reference():
+    ref = np.full((32, 32, 3), 100, np.uint8)
+    robot = ref.copy()
+    robot[8:16, 8:16] = 250                      # the pair's own content
+    mask = dynamic_mask(robot, ref, grow=1)
+    assert mask.sum() == 64 and mask[10, 10] and not mask[0, 0]
+    pred = ref.copy()                            # the static scene only: right everywhere but on the content
+    m = image_metrics(pred, robot, dynamic=mask)
+    assert m["psnr_dynamic"] == pytest.approx(10 * math.log10(1 / (150 / 255) ** 2), abs=1e-3)
+    assert m["psnr"] > m["psnr_dynamic"] + 10

@@ -3,8 +3,10 @@ the same state with the avatar's hands, and the evaluation CLI scores them (``--
 
 import json
 
+import cv2
 import numpy as np
 import pytest
+import torch
 
 from services.robot_sim.avatar import HumanScene
 from services.robot_sim.ego_camera import EgoCamera
@@ -12,9 +14,12 @@ from services.robot_sim.tasks import make_task
 from tests.alignment.helpers import make_checkpoint
 from training.data.generate.ht import make_task_recording
 from training.geoformer.aligner import Aligner
+from training.geoformer.checkpoint import save_model
+from training.geoformer.config import get_config
 from training.geoformer.evaluate import evaluate_pairs, main
 from training.data.generate.sources import job_seed
 from training.geoformer.ht_pairs import HT_TASKS, episode_pairs, ht_pairs
+from training.geoformer.model import GeoFormer
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 SEED = job_seed("HT", 0)  # the first open_box episode of the generator
@@ -51,11 +56,18 @@ def test_both_views_show_the_avatar(pairs):
 
 
 def test_evaluation_uses_the_task_reference_view(pairs, tmp_path):
-    aligner = Aligner.from_checkpoint(make_checkpoint(tmp_path / "m.safetensors", tasks=("open_box",)), "cpu")
-    table = evaluate_pairs(pairs, aligner)
-    assert {"raw", "geoformer", "geoformer_reference", "orb_ransac", "project_inpaint",
-            "project_inpaint_true_pose"} <= set(table)
+    cfg = get_config("tiny")
+    torch.manual_seed(0)
+    ref = torch.from_numpy(cv2.resize(pairs[0]["robot"], (cfg.width, cfg.height))).permute(2, 0, 1).contiguous()
+    save_model(tmp_path / "m.safetensors", GeoFormer(cfg), references={"open_box": ref})  # another state's view
+    aligner = Aligner.from_checkpoint(tmp_path / "m.safetensors", "cpu")
+    table = evaluate_pairs(pairs[1:], aligner)
+    assert {"raw", "geoformer", "geoformer_reference", "reference_view", "geoformer_reference_fill",
+            "orb_ransac", "project_inpaint", "project_inpaint_true_pose"} <= set(table)
+    assert {"psnr_dynamic", "ssim_dynamic"} <= set(table["geoformer"])  # the pair's own content (the hands)
+    assert 0 < table["dynamic_fraction"]["of_pixels"] < 1
     assert table["project_inpaint_true_pose"]["psnr"] > table["raw"]["psnr"]  # the true head pose helps here too
+    assert table["reference_view"]["psnr"] > table["reference_view"]["psnr_dynamic"]  # static scene: right there
     assert all(np.isfinite(v) for row in table.values() for v in row.values())
 
 
