@@ -7,14 +7,34 @@
 #   EXTRA_CA_CERT        a PEM bundle in the build context under docker/certs/ (e.g. docker/certs/extra-ca.pem):
 #                        trusted by pip during the build and by requests at run time (TLS-inspecting proxies)
 #   PIP_EXTRA_INDEX_URL  another package index, e.g. a CPU-only torch index
-# Wheels put into docker/wheels/ are offered to pip (--find-links) in the build stage only: a CPU torch wheel
+# Wheels put into docker/wheels/ are offered to pip (--find-links) and removed after the install: a CPU torch wheel
 # there keeps the CUDA build out. Works with the classic builder (docker-compose 1.29) and BuildKit alike.
 ARG BASE_IMAGE=python:3.11-slim
 
-# ---- base: system libraries (headless rendering for robot_sim: EGL through Mesa llvmpipe, OSMesa as the
-# fallback) and the extra CA; shared by every image, so it is built and stored once
-FROM ${BASE_IMAGE} AS base
+# ---- code: the packages and the shipped models, the same in every image (built and stored once)
+FROM ${BASE_IMAGE} AS code
+COPY . /src
+RUN mkdir /app && cd /src && cp -a pyproject.toml README.md shared services training robot_runtime robot_model \
+    models /app/
+
+# ---- the service image. The classic builder copies the whole file system for every step (with the vfs storage
+# driver, a full copy on disk), so the settings come first and each image adds only two layers of its own.
+FROM ${BASE_IMAGE}
 ARG EXTRA_CA_CERT=""
+# PIP_CERT / REQUESTS_CA_BUNDLE are set only when EXTRA_CA_CERT is given (empty otherwise: unset for pip and
+# requests). The shipped GeoFormer model is the alignment service's default, the shipped policy the inference
+# service's ("none" serves a fresh model). The code runs from /app (PYTHONPATH), not installed.
+ENV PIP_CERT=${EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem} \
+    REQUESTS_CA_BUNDLE=${EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem} \
+    PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 \
+    MUJOCO_GL=egl PYOPENGL_PLATFORM=egl \
+    PATH=/opt/venv/bin:$PATH PYTHONPATH=/app \
+    EW2D_ALIGN_MODEL_DIR=/app/models \
+    EW2D_INFER_CHECKPOINT=/app/models/policy-default.safetensors
+WORKDIR /app
+CMD ["python", "-m", "shared.bus", "--listen", "tcp/0.0.0.0:7447"]
+# system libraries (headless rendering for robot_sim: EGL through Mesa llvmpipe, OSMesa as the fallback where the
+# distribution still has it) and the extra CA: the same layer in every image
 COPY docker/certs/ /tmp/ew2d-certs/
 RUN set -eu; \
     if [ -n "$EXTRA_CA_CERT" ]; then \
@@ -26,23 +46,18 @@ RUN set -eu; \
     rm -rf /tmp/ew2d-certs; \
     export DEBIAN_FRONTEND=noninteractive; \
     apt-get update; \
-    apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6 libglib2.0-0; \
+    osmesa=""; apt-cache show libosmesa6 > /dev/null 2>&1 && osmesa=libosmesa6; \
+    apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglib2.0-0 $osmesa; \
     python3 -c "import ensurepip" 2> /dev/null || apt-get install -y --no-install-recommends python3-venv; \
     apt-get clean; rm -rf /var/lib/apt/lists/*
 # set only when EXTRA_CA_CERT is given (empty otherwise, which pip and requests treat as unset)
-ENV PIP_CERT=${EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem} \
-    REQUESTS_CA_BUNDLE=${EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem} \
-    PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 \
-    MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
-
-# ---- deps: a virtual environment with the service's extra (a venv works the same on python:3.11-slim and on
-# Debian's python3, whose system pip refuses to install without --break-system-packages). Read from pyproject.toml
-# alone, so a code change does not re-run pip; the wheels of docker/wheels/ stay in this stage.
-FROM base AS deps
-COPY pyproject.toml docker/requirements.py /tmp/ew2d/
-COPY docker/wheels/ /tmp/ew2d/wheels/
+# a virtual environment with the service's extra, read from pyproject.toml alone (a code change does not re-run
+# pip). A venv works the same on python:3.11-slim and on Debian's python3, whose system pip refuses to install
+# without --break-system-packages. The wheels of docker/wheels/ are removed after the install.
 ARG EXTRAS=""
 ARG PIP_EXTRA_INDEX_URL=""
+COPY pyproject.toml docker/requirements.py /tmp/ew2d/
+COPY docker/wheels/ /tmp/ew2d/wheels/
 RUN set -eu; \
     python3 /tmp/ew2d/requirements.py /tmp/ew2d/pyproject.toml "$EXTRAS" > /tmp/ew2d/requirements.txt; \
     python3 -m venv /opt/venv; \
@@ -50,22 +65,6 @@ RUN set -eu; \
         ${PIP_EXTRA_INDEX_URL:+--extra-index-url "$PIP_EXTRA_INDEX_URL"} -r /tmp/ew2d/requirements.txt; \
     if /opt/venv/bin/pip list 2> /dev/null | grep -qi "^nvidia-"; then \
       echo "note: CUDA wheels came in (put a CPU torch wheel in docker/wheels/ or pass PIP_EXTRA_INDEX_URL)" >&2; \
-    fi
-
-# ---- code: the packages and the shipped models, the same in every image (built and stored once)
-FROM base AS code
-COPY . /src
-RUN mkdir /app && cd /src && cp -a pyproject.toml README.md shared services training robot_runtime robot_model \
-    models /app/
-
-# ---- the service image: base + its venv + the code (run from /app, not installed: PYTHONPATH)
-FROM base
-COPY --from=deps /opt/venv /opt/venv
+    fi; \
+    rm -rf /tmp/ew2d
 COPY --from=code /app /app
-WORKDIR /app
-# the shipped GeoFormer model (the alignment service's default) and policy (the inference service's default;
-# "none" serves a fresh model)
-ENV PATH=/opt/venv/bin:$PATH PYTHONPATH=/app \
-    EW2D_ALIGN_MODEL_DIR=/app/models \
-    EW2D_INFER_CHECKPOINT=/app/models/policy-default.safetensors
-CMD ["python", "-m", "shared.bus", "--listen", "tcp/0.0.0.0:7447"]

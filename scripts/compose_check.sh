@@ -45,7 +45,8 @@ summary() {
 
 teardown() {
   local rc=$?
-  trap - EXIT INT TERM
+  trap - EXIT
+  trap '' INT TERM  # the teardown runs to its end
   if [ "$UP" = 1 ]; then
     if [ $rc -ne 0 ]; then compose logs --no-color --tail 40 > "$WORK/compose-logs.txt" 2>&1 || true; fi
     compose logs --no-color > "$WORK/compose-all-logs.txt" 2>&1 || true

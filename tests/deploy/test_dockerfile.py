@@ -17,11 +17,13 @@ IGNORED = [ln.strip() for ln in (REPO / ".dockerignore").read_text().splitlines(
 PROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
 
 
-def args(stage_from: str) -> dict[str, str]:
-    """ARG name -> default of the stage starting at the FROM line ``stage_from`` (or before the first FROM)."""
-    start = 0 if stage_from == "" else LINES.index(stage_from) + 1
+FINAL = LINES[LINES.index(FROMS[-1]):]
+
+
+def args(lines: list[str]) -> dict[str, str]:
+    """ARG name -> default, in ``lines`` up to the next FROM."""
     out = {}
-    for ln in LINES[start:]:
+    for ln in lines:
         if ln.startswith("FROM "):
             break
         if ln.startswith("ARG "):
@@ -30,38 +32,36 @@ def args(stage_from: str) -> dict[str, str]:
     return out
 
 
-def stage(name: str) -> list[str]:
-    start = next(i for i, ln in enumerate(LINES) if ln.startswith("FROM ") and ln.endswith(f" AS {name}"))
-    end = next((i for i in range(start + 1, len(LINES)) if LINES[i].startswith("FROM ")), len(LINES))
-    return LINES[start:end]
+def index(lines: list[str], predicate) -> int:
+    return next(i for i, ln in enumerate(lines) if predicate(ln))
 
 
 def test_the_base_image_is_a_build_argument_defaulting_to_python_slim():
-    assert args("") == {"BASE_IMAGE": "python:3.11-slim"}
-    assert FROMS[0] == "FROM ${BASE_IMAGE} AS base"
-    assert all(f.startswith("FROM base") for f in FROMS[1:]), FROMS
+    assert args(LINES) == {"BASE_IMAGE": "python:3.11-slim"}
+    assert FROMS == ["FROM ${BASE_IMAGE} AS code", "FROM ${BASE_IMAGE}"]
 
 
-def test_the_build_arguments_exist_in_their_stages():
-    assert args(FROMS[0]) == {"EXTRA_CA_CERT": ""}
-    deps = next(f for f in FROMS if f.endswith(" AS deps"))
-    assert args(deps) == {"EXTRAS": "", "PIP_EXTRA_INDEX_URL": ""}
+def test_the_build_arguments_exist_and_the_system_layer_is_the_same_for_every_extra():
+    assert args(FINAL[1:]) == {"EXTRA_CA_CERT": "", "EXTRAS": "", "PIP_EXTRA_INDEX_URL": ""}
+    apt = index(FINAL, lambda ln: ln.startswith("RUN ") and "apt-get install" in ln)
+    assert index(FINAL, lambda ln: ln.startswith("ARG EXTRAS")) > apt  # EXTRAS changes nothing up to there
+    assert index(FINAL, lambda ln: ln.startswith("ARG EXTRA_CA_CERT")) < apt
 
 
 def test_the_extra_ca_sets_pip_cert_and_requests_ca_bundle_only_when_given():
-    env = next(ln for ln in stage("base") if ln.startswith("ENV "))
+    env = next(ln for ln in FINAL if ln.startswith("ENV "))
     for var in ("PIP_CERT", "REQUESTS_CA_BUNDLE"):
         assert f"{var}=${{EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem}}" in env, var
-    run = next(ln for ln in stage("base") if ln.startswith("RUN ") and "EXTRA_CA_CERT" in ln)
+    run = next(ln for ln in FINAL if ln.startswith("RUN ") and "EXTRA_CA_CERT" in ln)
     assert 'if [ -n "$EXTRA_CA_CERT" ]' in run and "/etc/ew2d/ca-bundle.pem" in run
 
 
-def test_local_wheels_stay_in_the_deps_stage():
-    wheel_copies = [ln for ln in LINES if ln.startswith("COPY") and "docker/wheels" in ln]
-    assert wheel_copies and all(ln in stage("deps") for ln in wheel_copies)
-    assert "--find-links /tmp/ew2d/wheels" in next(ln for ln in stage("deps") if "pip install" in ln)
-    final = LINES[LINES.index(FROMS[-1]):]
-    assert FROMS[-1] == "FROM base" and all(ln.startswith("COPY --from=") for ln in final if ln.startswith("COPY"))
+def test_local_wheels_are_offered_to_pip_and_removed_and_the_code_comes_after_pip():
+    copy = index(FINAL, lambda ln: ln.startswith("COPY") and "docker/wheels" in ln)
+    pip = FINAL[copy + 1]
+    assert pip.startswith("RUN ") and "--find-links /tmp/ew2d/wheels" in pip and pip.endswith("rm -rf /tmp/ew2d")
+    assert FINAL[-1] == "COPY --from=code /app /app"  # a code change re-runs no pip
+    assert not any(ln.startswith("COPY . ") for ln in FINAL)
 
 
 def test_the_build_context_folders_exist_and_are_not_ignored():
