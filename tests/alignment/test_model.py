@@ -81,7 +81,7 @@ def test_cascade_has_independent_predictors_and_sums_residuals():
 
 
 # The stated tolerance of the fused path: max |p_fused - p_eager| < 1e-4 (measured ~5e-6 at the paper config; the
-# lean warp samples within ~2e-5 of kornia's, the oneDNN conv + ReLU is bit-equal to conv then ReLU).
+# lean warp samples within ~2e-5 of kornia's, each conv is an image conv + a feature conv summed: float rounding only).
 FUSED_TOLERANCE = 1e-4
 
 
@@ -129,7 +129,7 @@ def test_odd_resolution_config_builds_and_runs():
 
 
 def test_fused_fallback_without_onednn_equals_eager():
-    """Off oneDNN's float32 CPU path (float64 here, as on CUDA) the fused form runs conv, then ReLU into the slot."""
+    """Off oneDNN's float32 CPU path (float64 here, as on CUDA): the image conv + the feature conv, then ReLU."""
     cfg = get_config("tiny")
     torch.manual_seed(3)
     eager = GeoFormer(cfg).double().eval()
