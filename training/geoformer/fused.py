@@ -18,7 +18,8 @@ A conv is linear in its input, so here it is two convs that add up, never a ``ca
 - the FC weight is split the same way (features | images) and permuted once to the NHWC flatten order, so the
   flatten is a view before the GEMM (one frame: a GEMV on the model's own weight, the input flattened in NCHW
   order, a small copy);
-- the warp and the exponential in their lean forms (``warp.warp_lean``, ``sl3.sl3_exp_series_lean``).
+- the warp and the exponential in their lean forms (``warp.warp_lean``, ``sl3.sl3_exp_series_lean``); the first
+  predictor reads the robot frame itself (p_0 = 0, so T = I and the warp is the identity).
 The packed and split weights are copies taken here: build the cascade after the weights are final. Buffers are
 reused between calls (per batch size): one call at a time per instance (the service locks).
 """
@@ -135,12 +136,13 @@ class FusedCascade(nn.Module):
         self.pyramid_into(images, ego, 0)  # the ego pyramid, once for all predictors
         chunks = [slice(i, min(i + self.micro_batch, B)) for i in range(0, B, self.micro_batch)]
         p = torch.zeros(B, 8, dtype=ego.dtype, device=ego.device)
-        for pred, fc_w, layers in zip(self.model.predictors, self.fc_weights, weights):
+        for n, (pred, fc_w, layers) in enumerate(zip(self.model.predictors, self.fc_weights, weights)):
             T = sl3_exp_series_lean(p, self.cfg.exp_terms)
             tops = []
             for c in chunks:
                 imgs = images if len(chunks) == 1 else [b[c] for b in images]
-                self.pyramid_into(imgs, warp_lean(rob[c], T[c]), 1)
+                # p_0 = 0: T = exp(0) = I and Warp(I_rob; I) = I_rob (corner-aligned sampling at the pixel centres)
+                self.pyramid_into(imgs, rob[c] if n == 0 else warp_lean(rob[c], T[c]), 1)
                 tops.append(self.convs(imgs, pads if len(chunks) == 1 else {k: v[c] for k, v in pads.items()},
                                        layers, onednn))
             top = tops[0] if len(tops) == 1 else torch.cat(tops)
