@@ -36,12 +36,14 @@ def sleeve_pixels(rgb: np.ndarray) -> int:
     return int(((b > r + 25) & (b > g + 10) & (b > 40)).sum())
 
 
-def test_replay_follows_the_generators_episode(pairs):
-    rec = make_task_recording("HT", "open_box", SEED, hw=(48, 64), render=False)
+def test_replay_is_the_generators_episode(pairs):
+    rec = make_task_recording("HT", "open_box", SEED, hw=(48, 64))
     ks = [int(round(p["t"] * 30)) for p in pairs]
     assert len(pairs) == 3 and ks == sorted(ks) and ks[-1] > ks[0]  # spread over the episode
     assert all(rec.hands_visible[k] for k in ks)                    # only frames the curation keeps
     assert max(abs(p["t"] - rec.video_t[k]) for p, k in zip(pairs, ks)) < 1e-9
+    for p, k in zip(pairs, ks):  # the very frames the generator recorded: same state, same head pose
+        assert np.array_equal(p["ego"], rec.frames["ego"][k])
 
 
 def test_both_views_show_the_avatar(pairs):
