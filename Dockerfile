@@ -33,8 +33,8 @@ ENV PIP_CERT=${EXTRA_CA_CERT:+/etc/ew2d/ca-bundle.pem} \
     EW2D_INFER_CHECKPOINT=/app/models/policy-default.safetensors
 WORKDIR /app
 CMD ["python", "-m", "shared.bus", "--listen", "tcp/0.0.0.0:7447"]
-# system libraries (headless rendering for robot_sim: EGL through Mesa llvmpipe, OSMesa as the fallback where the
-# distribution still has it) and the extra CA: the same layer in every image
+# system libraries (OpenMP for pinocchio; headless rendering for robot_sim: EGL through Mesa llvmpipe, OSMesa as the
+# fallback where the distribution still has it) and the extra CA: the same layer in every image
 COPY docker/certs/ /tmp/ew2d-certs/
 RUN set -eu; \
     if [ -n "$EXTRA_CA_CERT" ]; then \
@@ -47,7 +47,7 @@ RUN set -eu; \
     export DEBIAN_FRONTEND=noninteractive; \
     apt-get update; \
     osmesa=""; apt-cache show libosmesa6 > /dev/null 2>&1 && osmesa=libosmesa6; \
-    apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglib2.0-0 $osmesa; \
+    apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglib2.0-0 libgomp1 $osmesa; \
     python3 -c "import ensurepip" 2> /dev/null || apt-get install -y --no-install-recommends python3-venv; \
     apt-get clean; rm -rf /var/lib/apt/lists/*
 # set only when EXTRA_CA_CERT is given (empty otherwise, which pip and requests treat as unset)
