@@ -19,7 +19,7 @@ from shared import action_layout as al
 from training.data.generate.convert import retarget_timeline, retargeter_for
 from training.data.generate.ht import expert_plan, tracker_for
 from training.data.generate.human import Rig, record
-from training.data.generate.style import StyleDraw, styled
+from training.data.generate.style import HumanStyle, StyleDraw, deviation_scale, styled
 from training.metrics.alignment_study import CLEAN, EXACT, clean_replay
 
 L = al.LEFT_ARM
@@ -125,7 +125,7 @@ def test_the_converted_expert_plan_reproduces_the_expert_on_its_branch():
     joint-4/joint-6 split: the expert rests at (-0.25, +0.25) after its joint-space return, the conversion at the
     rest posture (0, 0); the palm is the same within 1 cm."""
     actions, info = expert_plan("open_box", 0)
-    got = clean_replay("open_box", actions, info["scene_seed"])["posture"][0]
+    got = clean_replay("open_box", actions, info["scene_seed"])["no style, posture IK"][0]
     n = min(len(got), len(actions))
     err = np.abs(got[:n] - actions[:n])
     assert err[:, al.RIGHT_ARM].mean(axis=0).max() < 0.05, err[:, al.RIGHT_ARM].mean(axis=0)
@@ -135,3 +135,22 @@ def test_the_converted_expert_plan_reproduces_the_expert_on_its_branch():
     palm = [np.linalg.norm(ik.fk("left", a).translation - ik.fk("left", b).translation)
             for a, b in zip(got[:n, L], actions[:n, L])]
     assert np.mean(palm) < 0.01
+
+
+def test_a_still_hand_keeps_a_fraction_of_the_style_deviation():
+    """deviation_scale: 0.3 (still_deviation) on a still hand, 1 from 0.05 m/s on, a 0.5 s smooth ramp between;
+    a person performing a plan that only rests deviates from it by at most 0.3 x 8 mm x sqrt(3) x 2 (each axis's
+    wave is a difference of two sines), a moving one by up to the full 8 mm per axis."""
+    style = HumanStyle()
+    path = np.zeros((90, 3))
+    path[30:60, 0] = np.linspace(0.0, 0.3, 30)  # 0.3 m in 1 s: 0.3 m/s
+    path[60:, 0] = 0.3
+    scale = deviation_scale(path, 1 / 30, style)
+    assert np.allclose(scale[:20], 0.3) and np.allclose(scale[38:52], 1.0) and np.allclose(scale[70:], 0.3)
+    assert np.all(np.abs(np.diff(scale)) <= 0.7 / 15 + 1e-9)  # at most (1 - 0.3) / 15 samples per sample
+    still = ExpertTrajectory.from_actions(np.repeat(al.REST[None], 300, axis=0))
+    moved = styled(still, StyleDraw.sample(style, still.duration, 3), style)
+    dev = np.linalg.norm(moved.positions["left"] - still.positions["left"][0], axis=1)
+    assert dev.max() <= 0.3 * style.offset_m * np.sqrt(3) * 2 + 1e-9
+    full = styled(still, StyleDraw.sample(style, still.duration, 3), HumanStyle(still_deviation=1.0))
+    assert np.linalg.norm(full.positions["left"] - still.positions["left"][0], axis=1).max() > dev.max() * 2

@@ -1,7 +1,9 @@
 """The action-alignment study (docs/action_alignment_study.md): IoU_PCA (paper eq. (24)) and OVL (eq. (25)) of
-freshly made HT and G actions against the expert's (R), each human recording converted twice — exact IK and the
-IK that prefers the rest posture near singular configurations (``DEMO_POSTURE``) — so before/after differ only in
-the conversion.
+freshly made HT and G actions against the expert's (R). Per job, the person's recording is made twice, with the
+style's hand deviations everywhere (``still_deviation`` 1, the style before the study) and with the default style
+(smaller where the hand is still), and the first is converted twice: exact IK and the IK that prefers the rest
+posture near singular configurations (``DEMO_POSTURE``). Rows: "before" (full deviations, exact IK), the
+conversion fix alone, and "after" (default style, posture IK, what the generator now makes).
 
     python -m training.metrics.alignment_study --task open_box --jobs 20 --out /tmp/study [--docs docs]
 
@@ -38,6 +40,9 @@ from training.metrics.stores import sample_frames
 
 EXACT = {"posture_weight": 0.0}
 IK_VARIANTS = {"exact": EXACT, "posture": DEMO_POSTURE}
+FULL_DEVIATION = HumanStyle(still_deviation=1.0)  # the style before the study: deviations as large at rest
+FIGURES = {"full deviation, exact IK": "before", "full deviation, posture IK": "posture",
+           "default style, posture IK": "after"}
 CLEAN = HumanStyle(speed=(1.0, 1.0), pace_wobble=0.0, hesitations_per_10s=0.0, lead_in_s=(0.0, 0.0), offset_m=0.0,
                    offset_rad=0.0, finger_gain=(1.0, 1.0))
 
@@ -49,13 +54,17 @@ def converted(rec, posture: dict, segments) -> list[np.ndarray]:
 
 
 def human_job(source: str, task: str, index: int) -> dict[str, list[np.ndarray]]:
-    """One HT/G job as the generator makes it (without images), converted with every IK variant."""
+    """One HT/G job as the generator makes it (without images): {variant: actions of each curated segment}."""
     seed = job_seed(source, index)
-    rec = make_task_recording(source, task, seed, render=False)
-    if inject_defects is not None:
-        rec = inject_defects(rec, np.random.default_rng([seed, 97]))
-    segments, _ = convert.segments_of(rec)
-    return {name: converted(rec, posture, segments) for name, posture in IK_VARIANTS.items()}
+    out = {}
+    for style_name, style, iks in (("full deviation", FULL_DEVIATION, IK_VARIANTS),
+                                   ("default style", HumanStyle(), {"posture": DEMO_POSTURE})):
+        rec = make_task_recording(source, task, seed, style=style, render=False)
+        if inject_defects is not None:
+            rec = inject_defects(rec, np.random.default_rng([seed, 97]))
+        segments, _ = convert.segments_of(rec)
+        out.update({f"{style_name}, {ik} IK": converted(rec, p, segments) for ik, p in iks.items()})
+    return out
 
 
 def clean_replay(task: str, actions: np.ndarray, seed: int) -> dict[str, list[np.ndarray]]:
@@ -67,7 +76,7 @@ def clean_replay(task: str, actions: np.ndarray, seed: int) -> dict[str, list[np
         rec = record(scene, styled(traj, StyleDraw.sample(CLEAN, traj.duration, seed), CLEAN), Rig("robot", tracker),
                      source="G", instruction="", seed=seed, render=False, meta={"task": task})
     segments = [convert.whole_segment(rec)]
-    return {name: converted(rec, posture, segments) for name, posture in IK_VARIANTS.items()}
+    return {f"no style, {name} IK": converted(rec, posture, segments) for name, posture in IK_VARIANTS.items()}
 
 
 def spread_table(sets: dict[str, np.ndarray]) -> list[dict]:
@@ -103,13 +112,13 @@ def run(task: str, jobs: int, out: Path, docs: Path | None = None, seed: int = 0
                      "iou_pca": round(res.support.iou, 4), "mean_ovl": round(res.mean_ovl, 4),
                      "ovl": {g: round(v.ovl, 4) for g, v in res.groups.items()},
                      "cells": [int(res.support.cells_a.sum()), int(res.support.cells_b.sum())]})
-        print(f"{source:<17} {ik:<8} IoU_PCA {res.support.iou:.3f}  mean OVL {res.mean_ovl:.3f}  "
+        print(f"{source:<17} {ik:<28} IoU_PCA {res.support.iou:.3f}  mean OVL {res.mean_ovl:.3f}  "
               + " ".join(f"{g} {v.ovl:.3f}" for g, v in res.groups.items()), flush=True)
-        if docs is not None and source == "HT":
+        if docs is not None and source == "HT" and ik in FIGURES:
             docs.mkdir(parents=True, exist_ok=True)
-            labels = (f"HT ({ik} IK)", "R")
-            plot_pca_support(res.support, docs / f"action_alignment_pca_{ik}.png", labels)
-            plot_kdes(res.groups, docs / f"action_alignment_kde_{ik}.png", labels)
+            labels = (f"HT ({ik})", "R")
+            plot_pca_support(res.support, docs / f"action_alignment_pca_{FIGURES[ik]}.png", labels)
+            plot_kdes(res.groups, docs / f"action_alignment_kde_{FIGURES[ik]}.png", labels)
     rng = np.random.default_rng(seed)
     halves = rng.permutation(jobs)
     r_a = np.concatenate([plans[k][0] for k in halves[: jobs // 2]])
@@ -131,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--task", default="open_box", choices=("open_box", "pick_place"))
     p.add_argument("--jobs", type=int, default=20, help="job indices per source (default %(default)s)")
     p.add_argument("--out", required=True, help="folder for study.json")
-    p.add_argument("--docs", help="folder for the HT-vs-R PNGs (action_alignment_{pca,kde}_{exact,posture}.png)")
+    p.add_argument("--docs", help="folder for the HT-vs-R PNGs (action_alignment_{pca,kde}_{before,posture,after}.png)")
     p.add_argument("--seed", type=int, default=0, help="frame-sampling seed")
     args = p.parse_args(argv)
     if args.jobs < 2:

@@ -1,5 +1,5 @@
 """A human's own way of doing what the expert's plan does: speed, a varying pace, hesitations, a lead-in, small
-deviations of the hands, a personal finger closure; then the tracker's imperfections (``services.teleop.synthetic``).
+deviations of the hands (largest while a hand moves, smaller where it is still), a personal finger closure; then the tracker's imperfections (``services.teleop.synthetic``).
 
 ``HumanStyle`` holds the ranges; ``StyleDraw`` one person's values (seeded). ``styled(trajectory, draw)`` returns
 the palm motion the person's hands make (an ``ExpertTrajectory`` on the human's clock, what the avatar shows);
@@ -28,11 +28,15 @@ class HumanStyle:
     lead_in_s: tuple[float, float] = (0.3, 1.0)  # the hands rest before the task starts, and after it ends
     offset_m: float = 0.008  # smooth deviation of each hand from the expert's path (per axis)
     offset_rad: float = 0.06  # and of its orientation
+    still_deviation: float = 0.3  # fraction of those deviations kept where the hand is still (rest, pauses, targets)
+    deviation_speed_mps: float = 0.05  # palm speed from which the full deviation applies
     finger_gain: tuple[float, float] = (0.85, 1.05)  # a person closes the hand a little more or less
 
     def __post_init__(self):
         if not 0 < self.speed[0] <= self.speed[1] or not 0 <= self.pace_wobble < 1:
             raise ValueError("speed: 0 < low <= high; pace_wobble in [0, 1)")
+        if not 0 <= self.still_deviation <= 1 or not self.deviation_speed_mps > 0:
+            raise ValueError("still_deviation: in [0, 1]; deviation_speed_mps: > 0")
 
 
 @dataclass(frozen=True)
@@ -83,9 +87,21 @@ def time_map(draw: StyleDraw, duration_s: float, dt: float, wobble: float) -> np
     return np.asarray(out)
 
 
+def deviation_scale(positions: np.ndarray, dt: float, style: HumanStyle, window_s: float = 0.5) -> np.ndarray:
+    """How much of the style's deviation a hand shows at each sample: ``still_deviation`` where it is still, rising
+    linearly to 1 at ``deviation_speed_mps`` of palm speed, averaged over ``window_s`` so that it changes smoothly.
+    A person's hand wanders from a path while it moves (variability grows with the movement) and settles where the
+    task pins it: resting, paused, at a grasp (docs/action_alignment_study.md)."""
+    v = np.r_[0.0, np.linalg.norm(np.diff(positions, axis=0), axis=1) / dt]
+    raw = style.still_deviation + (1.0 - style.still_deviation) * np.minimum(1.0, v / style.deviation_speed_mps)
+    n = max(1, int(round(window_s / dt)))
+    return np.convolve(np.pad(raw, (n // 2, n - 1 - n // 2), mode="edge"), np.ones(n) / n, mode="valid")
+
+
 def styled(trajectory: ExpertTrajectory, draw: StyleDraw, style: HumanStyle = HumanStyle(),
            dt: float = al.CONTROL_DT) -> ExpertTrajectory:
-    """The person's hand motion for the expert's plan, sampled every ``dt`` on the person's clock."""
+    """The person's hand motion for the expert's plan, sampled every ``dt`` on the person's clock; the smooth
+    deviations scaled by ``deviation_scale`` of the hand's own speed."""
     times = time_map(draw, trajectory.duration, dt, style.pace_wobble)
     tau = np.arange(len(times)) * dt
     f, ph = np.asarray(draw.offset_freq).reshape(2, 6), np.asarray(draw.offset_phase).reshape(2, 6)
@@ -94,7 +110,9 @@ def styled(trajectory: ExpertTrajectory, draw: StyleDraw, style: HumanStyle = Hu
         wave = np.sin(2 * np.pi * f[i][None, :] * tau[:, None] + ph[i][None, :])  # (K, 6)
         wave -= wave[:1]  # no deviation at the start: the hands begin where the expert's do (the calibration pose)
         samples = [trajectory.at(side, t) for t in times]
-        pos[side] = np.array([p for p, _, _ in samples]) + style.offset_m * wave[:, :3]
+        path = np.array([p for p, _, _ in samples])
+        wave *= deviation_scale(path, dt, style)[:, None]
+        pos[side] = path + style.offset_m * wave[:, :3]
         rot[side] = np.array([r @ pin.exp3(style.offset_rad * w) for (_, r, _), w in zip(samples, wave[:, 3:])])
         hand[side] = np.clip(np.array([h for _, _, h in samples]) * draw.finger_gain, 0.0, 1.0)
     return ExpertTrajectory(dt, pos, rot, hand)
