@@ -8,7 +8,9 @@
   ``median_then_mean``
 - PSNR lives in ``training.metrics.image`` (it imports torch/kornia; this package does not).
 
-CLI: ``python -m training.metrics compare STORE_A STORE_B --out DIR`` and ``... pair HUMAN ROBOT --out DIR``.
+CLI: ``python -m training.metrics compare STORE_A STORE_B --out DIR`` and ``... pair HUMAN ROBOT --out DIR``;
+``python -m training.metrics.alignment_study`` makes fresh HT/G/R sets and measures them before and after the
+conversion and style fixes (docs/action_alignment_study.md).
 """
 
 from training.metrics.compare import Alignment, EpisodePairing, action_alignment, pair_episodes
