@@ -209,10 +209,17 @@ if [ -n "${EW2D_COMPOSE:-}" ]; then COMPOSE="$EW2D_COMPOSE"
 elif docker compose version > /dev/null 2>&1; then COMPOSE="docker compose"
 else COMPOSE="docker-compose"; fi
 timed engine start_engine
-if [ "$COLD" = 1 ]; then
-  log "--cold: removing the ew2d images and build cache"
+cold_clean() {  # the service images first, then the base they were built on (a parent cannot go first)
   docker image rm -f $(docker images -q 'ew2d-*' | sort -u) > /dev/null 2>&1 || true
+  docker image rm -f "$BASE" > /dev/null 2>&1 || true
+  docker image prune -f > /dev/null 2>&1 || true
   docker builder prune -af > /dev/null 2>&1 || true
+  ! docker image inspect "$BASE" > /dev/null 2>&1
+}
+if [ "$COLD" = 1 ]; then
+  log "--cold: removing the ew2d images (base included) and the build cache; not counted in the total"
+  timed clean cold_clean || { log "--cold: $BASE is still there"; exit 1; }
+  T0=$(date +%s)
 fi
 timed base base_image
 local_build_inputs
