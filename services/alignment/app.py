@@ -4,7 +4,8 @@
                                the normalized T, coverage, model id, latency
     POST /v1/homography/batch  multipart: images (1..max_batch), [robot_images: one shared or one per image],
                                [task], [model] -> {"results": [...]} in one batched forward pass
-    POST /v1/align             multipart: image, [robot_image], [task], [model], [format png|jpeg] -> the aligned
+    POST /v1/align             multipart: image, [robot_image], [task], [model], [format png|jpeg], [fill none|reference]
+                               (reference: the robot view where the warp leaves no pixel, eq. (4)) -> the aligned
                                image (paper eq. (5) = eq. (14), Appendix A: Warp(M_T * I_ego; T^-1)) at the input's resolution
     GET  /v1/models            the loaded models
     GET  /healthz, /metrics    liveness, Prometheus text (no auth)
@@ -111,14 +112,17 @@ def create_app(engine: AlignmentEngine, *, api_key: str | None = None, max_body_
     @v1.post("/align")
     def align(image: UploadFile = File(...), robot_image: UploadFile | None = File(None),
               task: str | None = Form(None), model: str | None = Form(None),
-              format: str = Form("png")) -> Response:  # noqa: A002
+              format: str = Form("png"), fill: str = Form("none")) -> Response:  # noqa: A002
         fmt = format.lower()
         if fmt not in ("png", "jpeg", "jpg"):
             raise RequestError(422, "format", f"must be 'png' or 'jpeg', got {format!r}")
+        if fill not in ("none", "reference"):
+            raise RequestError(422, "fill", f"must be 'none' or 'reference', got {fill!r}")
         served = engine.get(model)
         ego = read(image, "image")
         robot, source = engine.robot_view(served, read(robot_image, "robot_image"), task)
-        body, ms, coverage = engine.align(served, ego, robot, "png" if fmt == "png" else "jpeg", jpeg_quality)
+        body, ms, coverage = engine.align(served, ego, robot, "png" if fmt == "png" else "jpeg", jpeg_quality,
+                                          fill=fill)
         infer.labels("/v1/align").observe(ms / 1e3)
         return Response(body, media_type="image/png" if fmt == "png" else "image/jpeg",
                         headers={"X-Model-Id": served.model_id, "X-Latency-Ms": f"{ms:.3f}",

@@ -17,6 +17,7 @@ import torch
 
 from shared.images import image_header_shape
 from training.device import select_device
+from training.geoformer.align_sources import view_at
 from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest
 from training.geoformer.warp import pixel_matrices, support_mask
 
@@ -154,11 +155,13 @@ class AlignmentEngine:
                 "normalized_T": T.double().tolist(), "coverage": coverage, "latency_ms": latency_ms,
                 "convention": CONVENTION}
 
-    def align(self, served: Served, ego: np.ndarray, robot, fmt: str, jpeg_quality: int = 90):
+    def align(self, served: Served, ego: np.ndarray, robot, fmt: str, jpeg_quality: int = 90, fill: str = "none"):
         T, latency_ms = self.homographies(served, [ego], [robot])
         with served.lock:
             t0 = time.perf_counter()
             aligned = Aligner.apply(ego, T[:1])
+            if fill == "reference":  # eq. (4)'s composite: the robot view where eq. (5) leaves no pixel
+                aligned = Aligner.fill_many(aligned[None], T[:1].cpu(), view_at(robot, ego.shape[:2]))[0]
             latency_ms += (time.perf_counter() - t0) * 1e3
         bgr = cv2.cvtColor(aligned, cv2.COLOR_RGB2BGR)
         ok, buf = cv2.imencode(".png" if fmt == "png" else ".jpg", bgr,

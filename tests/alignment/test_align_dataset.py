@@ -125,3 +125,44 @@ def test_a_second_run_skips_what_is_done(tmp_path, model):
     rc, again = run_cli(src.root, tmp_path / "dst", "--checkpoint", model)
     assert rc == 0 and again["written"] == 0 and again["skipped"] == 3 and again["frames"] == 0
     assert len(EpisodeStore(tmp_path / "dst")) == 3
+
+
+def test_fill_many_composites_the_robot_view_where_the_warp_has_no_pixel():
+    """Hand-made T: the robot view scaled down by half about the centre (normalized coordinates), so eq. (5) maps
+    the ego frame onto the middle and leaves a border empty; the fill puts the robot view exactly there."""
+    ego = np.full((40, 60, 3), 200, np.uint8)
+    robot = np.zeros((40, 60, 3), np.uint8)
+    robot[..., 1] = 90
+    T = torch.tensor([[[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]]])
+    aligned = Aligner.apply_many(ego[None], T)
+    support = Aligner.apply_many(np.full_like(ego, 255)[None], T)[0, ..., 0]
+    empty, full = support == 0, support == 255
+    assert empty.mean() > 0.3 and full.mean() > 0.1  # both kinds of pixel exist
+    out = Aligner.fill_many(aligned, T, robot)[0]
+    assert np.array_equal(out[empty], robot[empty]) and np.array_equal(out[full], aligned[0][full])
+
+
+def test_fill_reference_in_a_dataset_run(tmp_path, model):
+    """--fill reference writes eq. (4)'s composite aligned + (1 - S) * robot; the store records the fill, and a run
+    without it cannot resume into that store."""
+    src = make_store(tmp_path / "src", episodes=1)
+    robot = scene(60, 80, 55)
+    cv2.imwrite(str(tmp_path / "robot.png"), cv2.cvtColor(robot, cv2.COLOR_RGB2BGR))
+    args = [str(src.root), "--checkpoint", str(model), "--batch", "1", "--robot-image", str(tmp_path / "robot.png")]
+    assert main([args[0], str(tmp_path / "plain"), *args[1:]]) == 0
+    assert main([args[0], str(tmp_path / "filled"), *args[1:], "--fill", "reference"]) == 0
+    plain, filled = EpisodeStore(tmp_path / "plain").load(0), EpisodeStore(tmp_path / "filled").load(0)
+    assert filled.meta["alignment"]["fill"] == "reference" and "fill" not in plain.meta["alignment"]
+    aligner = Aligner.from_checkpoint(model, "cpu")
+    ego = src.load(0).frame("ego", 0)
+    T = aligner.homographies([ego], [robot])
+    s = Aligner.apply(np.full_like(ego, 255), T).astype(float) / 255.0
+    expect = plain.frame("ego", 0).astype(float) + (1.0 - s) * robot
+    assert np.abs(filled.frame("ego", 0) - np.clip(expect, 0, 255)).max() <= 1.5
+    assert main([args[0], str(tmp_path / "filled"), *args[1:]]) == 2  # another fill: a new DST is needed
+
+
+def test_fill_reference_over_http_needs_a_robot_image(tmp_path, model, capsys):
+    src = make_store(tmp_path / "src", episodes=1)
+    assert main([str(src.root), str(tmp_path / "dst"), "--url", "http://127.0.0.1:9", "--fill", "reference"]) == 2
+    assert "--url" in capsys.readouterr().err

@@ -3,10 +3,12 @@
 import cv2
 import numpy as np
 import pytest
+import torch
 from fastapi.testclient import TestClient
 
 from services.alignment.app import create_app
 from services.alignment.engine import AlignmentEngine
+from training.geoformer.aligner import Aligner
 from tests.alignment.helpers import jpeg, make_checkpoint, png, png_header_only, scene
 
 
@@ -149,3 +151,21 @@ def test_auth_and_no_model(ckpt_path):
         assert c.get("/healthz").status_code == 200
     with pytest.raises(FileNotFoundError):
         engine.load("missing-model")
+
+
+def test_align_fill_reference_composites_the_robot_view(client):
+    """fill=reference: where the warp has full support the plain output, elsewhere the uploaded robot view
+    (eq. (4)'s composite); a bad fill names the field."""
+    files = {"image": ("e.png", png(EGO), "image/png"), "robot_image": ("r.png", png(ROB), "image/png")}
+    dec = lambda r: cv2.cvtColor(cv2.imdecode(np.frombuffer(r.content, np.uint8), cv2.IMREAD_COLOR),  # noqa: E731
+                                 cv2.COLOR_BGR2RGB).astype(float)
+    plain = dec(post(client, "/v1/align", files))
+    r = post(client, "/v1/align", files, {"fill": "reference"})
+    assert r.status_code == 200, r.text
+    filled = dec(r)
+    T = torch.tensor(post(client, "/v1/homography", files).json()["normalized_T"], dtype=torch.float32)[None]
+    support = Aligner.apply(np.full_like(EGO, 255), T).astype(float) / 255.0
+    assert (support < 0.99).mean() > 0.01  # some pixels get some of the robot view: the check is not vacuous
+    assert np.abs(filled - np.clip(plain + (1.0 - support) * ROB, 0, 255)).max() <= 1.5
+    r = post(client, "/v1/align", files, {"fill": "inpaint"})
+    assert r.status_code == 422 and r.json()["detail"].startswith("fill:")

@@ -2,9 +2,11 @@
 
     python -m training.geoformer.align_dataset SRC DST [--checkpoint CKPT | --url http://host:8010 [--model ID]]
         [--camera ego] [--output-camera NAME] [--batch 8] [--device auto] [--threads N] [--robot-image PNG]
+        [--fill none|reference]
 
 Each frame of ``--camera`` becomes I_ego^align = Warp(M_T * I_ego; T^-1) (paper eq. (5) = eq. (14), Appendix A)
 at its own resolution, with T predicted by GeoFormer from the frame and the robot view (``align_sources``).
+``--fill reference`` puts the robot view where the warped frame has no pixel (eq. (4)'s composite; default: black).
 DST gets the same episodes in the same order (indices 0..n-1 in SRC's order, so equal to SRC's when those are
 contiguous; each DST episode's meta names its source episode): metadata, actions, q/dq, stamps, instructions and
 the other cameras' frames (their files copied byte for byte). By default the aligned frames **replace** the camera's
@@ -46,11 +48,11 @@ from shared.episodes import Episode, EpisodeFormatError, EpisodeStore  # noqa: E
 from shared.images import EncodedImage, ImageSet, image_header_shape  # noqa: E402
 from training.device import select_device  # noqa: E402
 from training.geoformer.align_progress import Progress  # noqa: E402
-from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps  # noqa: E402
+from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps, view_at  # noqa: E402
 from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest  # noqa: E402
 
 WRITER_KEYS = ("num_steps", "cameras", "has_dq", "finished_ns", "source", "instruction", "task", "image_format")
-IDENTITY = ("source_store", "camera", "output_camera", "sha256")  # what a resumed run must share with DST
+IDENTITY = ("source_store", "camera", "output_camera", "sha256", "fill")  # what a resumed run must share
 
 
 def encoded_frame(ep: Episode, camera: str, t: int) -> EncodedImage:
@@ -78,8 +80,8 @@ def done_episodes(dst: EpisodeStore, identity: dict) -> set[int]:
         if not isinstance(a, dict) or "source_episode" not in a:
             raise ValueError(f"DST: {ep.path} was not written by align_dataset (no 'alignment' meta)")
         for key in IDENTITY:
-            if a.get(key) != identity[key]:
-                raise ValueError(f"DST: {ep.path} has alignment.{key}={a.get(key)!r}, this run {identity[key]!r}; "
+            if a.get(key) != identity.get(key):
+                raise ValueError(f"DST: {ep.path} has alignment.{key}={a.get(key)!r}, this run {identity.get(key)!r}; "
                                  "use a new DST")
         if a["source_episode"] in done:
             raise ValueError(f"DST: source episode {a['source_episode']} appears twice")
@@ -88,7 +90,7 @@ def done_episodes(dst: EpisodeStore, identity: dict) -> set[int]:
 
 
 def align_episode(ep: Episode, dst: EpisodeStore, warps, identity: dict, batch: int, jpeg_quality: int,
-                  progress: Progress) -> Path:
+                  progress: Progress, fill_view=None) -> Path:
     camera, out_cam = identity["camera"], identity["output_camera"]
     aligned = camera in ep.cameras
     if aligned and out_cam != camera and out_cam in ep.cameras:
@@ -105,7 +107,10 @@ def align_episode(ep: Episode, dst: EpisodeStore, warps, identity: dict, batch: 
             out = None
             if aligned:
                 egos = [ego_frame(enc) for enc in frames[camera]]
-                out = Aligner.apply_many(np.stack([f.rgb for f in egos]), warps.warps(egos, task))
+                T = warps.warps(egos, task)
+                out = Aligner.apply_many(np.stack([f.rgb for f in egos]), T)
+                if identity.get("fill") == "reference":  # eq. (4)'s composite: empty pixels from the robot view
+                    out = Aligner.fill_many(out, T, fill_view(task, out.shape[1:3]))
                 if out_cam == camera:
                     del frames[camera]  # replaced
             for j, t in enumerate(steps):
@@ -137,6 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot-image", type=Path, help="one robot view for every frame (default: the model's "
                     "reference view for the episode's task)")
     ap.add_argument("--jpeg-quality", type=int, default=95, help="quality of re-encoded aligned JPEG frames")
+    ap.add_argument("--fill", choices=("none", "reference"), default="none",
+                    help="what goes where the warped ego frame has no pixel: none (black, eq. (5) as it is) or "
+                         "reference (the robot view it was aligned to, composited as in eq. (4); with --url only "
+                         "with --robot-image)")
     return ap
 
 
@@ -158,6 +167,18 @@ def make_warps(args) -> LocalWarps | RemoteWarps:
     return LocalWarps(aligner, args.checkpoint.stem, file_digest(args.checkpoint)[1], robot)
 
 
+def make_fill_view(args, warps):
+    """task, (h, w) -> the RGB robot view ``--fill reference`` composites: ``--robot-image``, else (local model)
+    the model's reference view of the task."""
+    if args.robot_image is not None:
+        bgr = cv2.imdecode(np.frombuffer(args.robot_image.read_bytes(), np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"--robot-image: {args.robot_image} is not a decodable image")
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return lambda task, hw: view_at(rgb, hw)
+    return warps.fill_view
+
+
 def run(args) -> dict:
     if args.batch < 1:
         raise ValueError(f"--batch must be >= 1, got {args.batch}")
@@ -172,16 +193,23 @@ def run(args) -> dict:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         raise ValueError(f"DST: another align_dataset run is writing {dst.root}") from None
+    if args.fill == "reference" and args.url and args.robot_image is None:
+        raise ValueError("--fill reference: with --url it needs --robot-image (the service's reference views "
+                         "do not travel)")
     warps = make_warps(args)
     identity = {"source_store": str(src.root.resolve()), "camera": args.camera,
                 "output_camera": args.output_camera or args.camera} | warps.describe()
+    fill_view = None
+    if args.fill == "reference":
+        identity["fill"] = "reference"  # recorded only when on: stores written before --fill resume as they were
+        fill_view = make_fill_view(args, warps)
     discarded = dst.discard_partials()  # left by a killed run: never episodes
     done = done_episodes(dst, identity)
     todo = [ep for ep in src if ep.index not in done]
     t0, frames = time.perf_counter(), 0
     with Progress(sum(len(ep) for ep in todo), len(todo)) as progress:
         for ep in todo:
-            path = align_episode(ep, dst, warps, identity, args.batch, args.jpeg_quality, progress)
+            path = align_episode(ep, dst, warps, identity, args.batch, args.jpeg_quality, progress, fill_view)
             frames += len(ep)
             progress.episode_done()
             print(f"episode {ep.index} -> {path.name} ({len(ep)} frames)", flush=True)

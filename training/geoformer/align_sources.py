@@ -19,6 +19,7 @@ import urllib.request
 import uuid
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 
@@ -30,6 +31,14 @@ class Frame:
     data: bytes          # the frame file as stored (JPEG or PNG)
     content_type: str    # image/jpeg | image/png
     rgb: np.ndarray      # decoded RGB uint8 (H, W, 3)
+
+
+def view_at(view, hw: tuple[int, int]) -> np.ndarray:
+    """A robot view ((3, h, w) uint8 tensor or (h, w, 3) RGB uint8 array) as an RGB uint8 array of size ``hw``."""
+    rgb = view.permute(1, 2, 0).cpu().numpy() if torch.is_tensor(view) else np.asarray(view)
+    if rgb.shape[:2] != tuple(hw):
+        rgb = cv2.resize(np.ascontiguousarray(rgb), (hw[1], hw[0]), interpolation=cv2.INTER_LINEAR)
+    return np.ascontiguousarray(rgb, np.uint8)
 
 
 class RemoteError(RuntimeError):
@@ -50,6 +59,11 @@ class LocalWarps:
             return next(iter(refs.values()))
         raise ValueError(f"task: model {self.model_id!r} has no reference view for task {task!r} (has: "
                          f"{sorted(refs)}); pass --robot-image")
+
+    def fill_view(self, task: str, hw: tuple[int, int]) -> np.ndarray:
+        """The robot view of ``task`` as RGB uint8 at ``hw``: what ``--fill reference`` puts where eq. (5) leaves
+        no pixel."""
+        return view_at(self.robot_view(task), hw)
 
     def warps(self, frames: list[Frame], task: str) -> torch.Tensor:
         robot = self.robot_view(task)

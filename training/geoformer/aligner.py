@@ -83,6 +83,16 @@ class Aligner:
         out = inverse_align_lean(t, T.to(torch.float32)).permute(0, 2, 3, 1)
         return out.round().clamp(0, 255).to(torch.uint8).cpu().numpy()
 
+    @staticmethod
+    def fill_many(aligned: np.ndarray, T: torch.Tensor, reference: np.ndarray) -> np.ndarray:
+        """Paper eq. (5)'s output (B, H, W, 3) uint8 with the pixels it leaves empty filled from a robot view
+        ``reference`` (H, W, 3) uint8 of the same scene, as eq. (4) composites: aligned + (1 - S) * reference, S
+        the warped support of eq. (5) (``aligned`` is already premultiplied by S)."""
+        ones = np.full(aligned.shape, 255, np.uint8)
+        support = Aligner.apply_many(ones, T).astype(np.float32) / 255.0
+        out = aligned.astype(np.float32) + (1.0 - support) * reference.astype(np.float32)[None]
+        return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
     def align(self, ego: np.ndarray, robot) -> tuple[np.ndarray, torch.Tensor]:
         """-> (aligned ego RGB uint8 at the ego's resolution, T (1, 3, 3))."""
         T = self.homographies([ego], [robot])

@@ -104,8 +104,7 @@ def reference_image(aligner: Aligner | None, task: str | None, size: tuple[int, 
 def fill_from_reference(aligned: np.ndarray, ego: np.ndarray, T: torch.Tensor, reference: np.ndarray) -> np.ndarray:
     """Paper eq. (5)'s output with what it leaves empty filled from the task's robot reference view, as eq. (4)
     composites: aligned + (1 - S) * reference, S the warped support of eq. (5) (aligned is premultiplied by S)."""
-    support = Aligner.apply(np.full_like(ego, 255), T.cpu()).astype(np.float32) / 255.0
-    return np.clip(aligned + (1.0 - support) * reference + 0.5, 0, 255).astype(np.uint8)
+    return Aligner.fill_many(aligned[None], T[:1].cpu(), reference)[0]
 
 
 def dynamic_mask(robot: np.ndarray, reference: np.ndarray, threshold: int = 30, grow: int = 5) -> np.ndarray:
