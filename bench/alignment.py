@@ -9,7 +9,7 @@ On a shared machine the wall-clock medians include the time other processes hold
 process CPU time (``*_cpu_*``, ``ratio_to_floor_cpu_*``, floor from the matmul's CPU time) leave that out. They are
 reported for ``--threads 1`` only (with more threads, OpenMP's spin-waiting counts as CPU time).
 
-    .venv/bin/python bench/alignment.py [--rounds 6] [--threads N] [--device cpu|cuda] [--checkpoint CKPT]
+    .venv/bin/python bench/alignment.py [--rounds 6] [--threads 1] [--device cpu|cuda] [--checkpoint CKPT]
 Last line: one JSON object of the figures. ``--device cuda`` without a GPU prints a note and reports cuda: null.
 """
 
@@ -141,7 +141,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--per-round", type=int, default=5, help="batch-1 frames per path per round")
-    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1, the documented config; 0: torch's default)")
     ap.add_argument("--device", default="cpu", help="cpu | cuda (cuda also runs the cpu figures)")
     ap.add_argument("--checkpoint", help="GeoFormer checkpoint (default: the paper config, random init seed 0)")
     args = ap.parse_args()
