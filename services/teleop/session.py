@@ -180,7 +180,7 @@ class TakeoverSession:
                 self.counters["request_timeouts"] += 1
                 self._retry_at = now + self.config.retry_after_s
                 self._enter("preview", now)
-            if self.phase == "preview" and robot is not None and self._should_request(wishes, robot, now):
+            if self.phase == "preview" and robot is not None and self._should_request(robot, now):
                 self.counters["requests"] += 1
                 self._request_since = None
                 self._enter("requested", now)
@@ -205,7 +205,7 @@ class TakeoverSession:
         if self.phase == "preview":
             self._enter("idle", now)
 
-    def _should_request(self, wishes: list[str], robot: np.ndarray, now: float) -> bool:
+    def _should_request(self, robot: np.ndarray, now: float) -> bool:
         if self.calibration.running:
             return False  # the hand is turning about the wrist: not an operator ready to take over
         if self._request_since is not None:

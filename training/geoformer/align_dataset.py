@@ -149,34 +149,35 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def robot_rgb(args) -> np.ndarray | None:
+    """``--robot-image`` decoded to RGB uint8 (None when not given)."""
+    if args.robot_image is None:
+        return None
+    bgr = cv2.imdecode(np.frombuffer(args.robot_image.read_bytes(), np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"--robot-image: {args.robot_image} is not a decodable image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
 def make_warps(args) -> LocalWarps | RemoteWarps:
     if not args.url and (args.model or args.api_key):
         raise ValueError("--model / --api-key: only with --url")
-    robot_bytes = args.robot_image.read_bytes() if args.robot_image else None
     if args.url:
-        return RemoteWarps(args.url, args.model, args.api_key, robot_bytes)
+        return RemoteWarps(args.url, args.model, args.api_key,
+                           args.robot_image.read_bytes() if args.robot_image else None)
     if not args.checkpoint.is_file():
         raise ValueError(f"--checkpoint: no file {args.checkpoint}")
     aligner = Aligner.from_checkpoint(args.checkpoint, select_device(args.device))
-    robot = None
-    if robot_bytes is not None:
-        bgr = cv2.imdecode(np.frombuffer(robot_bytes, np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"--robot-image: {args.robot_image} is not a decodable image")
-        robot = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-    return LocalWarps(aligner, args.checkpoint.stem, file_digest(args.checkpoint)[1], robot)
+    return LocalWarps(aligner, args.checkpoint.stem, file_digest(args.checkpoint)[1], robot_rgb(args))
 
 
 def make_fill_view(args, warps):
-    """task, (h, w) -> the RGB robot view ``--fill reference`` composites: ``--robot-image``, else (local model)
-    the model's reference view of the task."""
-    if args.robot_image is not None:
-        bgr = cv2.imdecode(np.frombuffer(args.robot_image.read_bytes(), np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"--robot-image: {args.robot_image} is not a decodable image")
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        return lambda task, hw: view_at(rgb, hw)
-    return warps.fill_view
+    """task, (h, w) -> the RGB robot view ``--fill reference`` composites: the one each frame was aligned to
+    (``--robot-image``, else the local model's reference view of the task)."""
+    if isinstance(warps, LocalWarps):
+        return warps.fill_view
+    rgb = robot_rgb(args)  # remote: run() has checked that --robot-image is given
+    return lambda task, hw: view_at(rgb, hw)
 
 
 def run(args) -> dict:

@@ -33,6 +33,7 @@ from kornia.geometry.conversions import normalize_homography
 from kornia.metrics import psnr, ssim
 
 from training.device import select_device
+from training.geoformer.align_sources import view_at
 from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, inpaint_holes, project_inpaint
 from training.geoformer.data import read_pairs, sim_pairs, synthetic_pairs
@@ -97,8 +98,7 @@ def reference_image(aligner: Aligner | None, task: str | None, size: tuple[int, 
     """The checkpoint's reference robot view of ``task`` (a training robot frame, not the pair's) at ``size``."""
     if aligner is None or task not in aligner.references:
         return None
-    ref = aligner.references[task].permute(1, 2, 0).cpu().numpy()
-    return cv2.resize(ref, (size[1], size[0]), interpolation=cv2.INTER_LINEAR)
+    return view_at(aligner.references[task], size)
 
 
 def fill_from_reference(aligned: np.ndarray, ego: np.ndarray, T: torch.Tensor, reference: np.ndarray) -> np.ndarray:
