@@ -11,7 +11,8 @@ from shared.messages import Observation, RobotStatus, TakeoverEvent
 COUNTERS = ("ticks", "tick_errors", "send_errors", "chunks_received", "chunks_accepted", "chunks_rejected",
             "chunks_ignored_teleop", "chunk_steps_skipped", "chunk_steps_blended", "chunk_obs_unknown",
             "teleop_received", "teleop_ignored", "takeover_engaged", "takeover_rejected", "takeover_released",
-            "takeover_ignored", "wrong_robot", "watchdog_holds", "safe_stops", "episode_resets", "inputs_superseded")
+            "takeover_ignored", "wrong_robot", "watchdog_holds", "safe_stops", "episode_resets", "inputs_superseded",
+            "chunks_pre_reset", "obs_held_for_frames")
 
 
 @dataclass(frozen=True)

@@ -24,19 +24,30 @@ class FrameGrabber:
         self._lock = threading.Lock()
         self._frames: dict[str, np.ndarray] = {}
         self._stamp = 0.0
+        self._epoch = 0  # bumped by invalidate(): a render begun before it is thrown away
         self._stop = threading.Event()
         self._log_error = RateLimitedLog(log)
         self.stats = TickStats(keep=10_000)
         self._thread: threading.Thread | None = None
 
     def grab_once(self) -> None:
+        with self._lock:
+            epoch = self._epoch
         try:
             frames = self.robot.read_cameras()
         except Exception as e:  # a renderer hiccup must not kill the grabber
             self._log_error(logging.WARNING, "read_cameras failed: %r", e)
             return
         with self._lock:
-            self._frames, self._stamp = frames, time.monotonic()
+            if epoch == self._epoch:  # else the scene was reset while rendering: these frames show the old one
+                self._frames, self._stamp = frames, time.monotonic()
+
+    def invalidate(self) -> None:
+        """Forget the frames (the scene changed, e.g. an episode reset): ``latest()`` is empty until a render that
+        began after this call finishes."""
+        with self._lock:
+            self._epoch += 1
+            self._frames, self._stamp = {}, 0.0
 
     @property
     def errors(self) -> int:

@@ -122,7 +122,8 @@ def run_node(robot: RobotInterface, session: zenoh.Session, keys: Keys, config: 
         sys.setswitchinterval(gil_switch_interval_s)
     sink = BusSink(session, keys, rid, image_format, jpeg_quality, on_status=on_status)
     grabber = FrameGrabber(robot, camera_hz) if camera_hz > 0 and robot.camera_names() else None
-    runtime = RobotRuntime(robot, config, sink, frames=(lambda: grabber.latest()[0]) if grabber else None)
+    runtime = RobotRuntime(robot, config, sink, frames=(lambda: grabber.latest()[0]) if grabber else None,
+                           on_reset=grabber.invalidate if grabber else None)
     sched = DeadlineScheduler(config.control_dt, runtime.safe_tick, stop, realtime_priority=realtime_priority)
     subs: list[Subscriber] = []
     runtime.extra_counters = lambda: {

@@ -10,6 +10,11 @@ Messages come in through ``submit_*`` (thread-safe; called from bus callbacks) a
 runtime never touches the transport. Observation ``header.seq`` is the global tick; ``step`` counts ticks since
 the last episode reset. Episode requests (``submit_episode``) run ``reset_episode`` / ``episode_status`` between
 two ticks; only a ``shared.hal.EpisodicRobot`` can reset, any other robot answers with an error.
+
+An episode starts clean: a chunk computed from an observation published before the reset (in flight while it ran)
+is rejected (``chunks_pre_reset``), and when the frames come from a grabber (``on_reset`` invalidates them), no
+observation is published until frames rendered after the reset exist (``obs_held_for_frames``): a policy never
+sees the previous scene's images beside the new episode's state.
 """
 
 from __future__ import annotations
@@ -38,9 +43,10 @@ log = logging.getLogger("ew2d.robot_runtime")
 class RobotRuntime:
     def __init__(self, robot: RobotInterface, config: RuntimeConfig, sink: Sink,
                  frames: Callable[[], dict[str, np.ndarray]] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, on_reset: Callable[[], None] | None = None):
         self.robot, self.cfg, self.sink, self.clock = robot, config, sink, clock
         self.frames = frames or (lambda: {})
+        self.on_reset = on_reset  # after an episode reset: e.g. invalidate frames rendered before it
         self.executor = ChunkExecutor()
         self.mux = SourceMux(config.takeover_arm_tolerance, config.takeover_hand_tolerance)
         self.safety = SafetyLayer(robot.joint_limits(), config.control_dt, config.rate_scale)
@@ -51,6 +57,8 @@ class RobotRuntime:
         self.episode_step = 0
         self.mode = "idle"
         self._obs_stamps: OrderedDict[int, int] = OrderedDict()
+        self._episode_seq, self._episode_ns = 0, 0  # first observation seq / wall stamp of the current episode
+        self._frames_pending = False  # after a reset, until the frames are from the new episode
         self._teleop: tuple[np.ndarray, float] | None = None  # newest teleop target and its arrival time
         self._raw_target: np.ndarray | None = None  # the newest un-filtered target of the active source
         self._stop_target: np.ndarray | None = None
@@ -171,6 +179,11 @@ class RobotRuntime:
             self._reject_chunk(chunk, f"dt: {chunk.dt:.5f} s differs from the control period "
                                       f"{self.cfg.control_dt:.5f} s")
             return
+        if self._before_episode(chunk):
+            self.counters["chunks_pre_reset"] += 1
+            self._reject_chunk(chunk, f"computed from observation {chunk.obs_seq}, before the episode reset "
+                                      f"(its first observation is {self._episode_seq})")
+            return
         res = self.executor.submit(chunk.actions, self._first_tick(chunk, k), k, chunk.header.seq)
         if not res.accepted:
             self._reject_chunk(chunk, res.reason)
@@ -183,6 +196,12 @@ class RobotRuntime:
         self.counters["chunks_rejected"] += 1
         self._log_rejected(logging.WARNING, "chunk seq %d from %r rejected: %s", chunk.header.seq,
                            chunk.header.source, reason)
+
+    def _before_episode(self, chunk: ActionChunk) -> bool:
+        """Was the chunk computed from an observation published before the current episode's reset?"""
+        if self._obs_stamps.get(chunk.obs_seq) == chunk.obs_stamp_ns:
+            return chunk.obs_seq < self._episode_seq
+        return chunk.obs_stamp_ns < self._episode_ns  # not one of our recent observations: by its stamp
 
     def _first_tick(self, chunk: ActionChunk, k: int) -> int:
         """The tick the chunk's step 0 was meant for: one after the observation it was computed from."""
@@ -261,6 +280,10 @@ class RobotRuntime:
         self._teleop = None
         self.sync_to_robot()
         self.episode_step, self.mode = 0, "idle"
+        self._episode_seq, self._episode_ns = self.tick_index, time.time_ns()  # this tick's observation is the first
+        if self.on_reset is not None:
+            self.on_reset()
+            self._frames_pending = True
         self.counters["episode_resets"] += 1
         return plain(info or {})
 
@@ -277,10 +300,16 @@ class RobotRuntime:
     # ---- outputs
     def _publish_obs(self, k: int, state) -> None:
         sent = self.last_sent if self.last_sent is not None else state.last_command
+        images = self.frames()
+        if self._frames_pending:
+            if not images:  # the frames are the previous episode's until the grabber renders the new scene
+                self.counters["obs_held_for_frames"] += 1
+                return
+            self._frames_pending = False
         msg = Observation.create(
             seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, step=self.episode_step,
             q=np.asarray(state.q, np.float32), dq=np.asarray(state.dq, np.float32),
-            last_command=np.asarray(sent, np.float32), images=self.frames(),
+            last_command=np.asarray(sent, np.float32), images=images,
             instruction=self.instruction[:1024], mode=self.mode)
         self._obs_stamps[k] = msg.header.stamp_ns
         while len(self._obs_stamps) > self.cfg.obs_history:

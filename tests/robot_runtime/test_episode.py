@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot_runtime import parse_request
+from robot_runtime import RobotRuntime, RuntimeConfig, parse_request
 from shared import action_layout as al
 from tests.fakes import FakeEpisodicRobot, FakeRobot
-from tests.robot_runtime.helpers import chunk_for, make_runtime, ramp, run_ticks, takeover
+from tests.robot_runtime.helpers import ListSink, ManualClock, chunk_for, make_runtime, ramp, run_ticks, takeover
 
 
 class DuckResetRobot(FakeRobot):
@@ -86,3 +86,44 @@ def test_bad_requests_name_the_field(req, field):
 
 def test_status_is_the_default_op():
     assert parse_request({}).op == "status"
+
+
+def test_a_chunk_from_before_the_reset_is_rejected_and_one_from_after_is_accepted():
+    rt, robot, sink, clock = make_runtime(FakeEpisodicRobot("r1", alpha=1.0))
+    run_ticks(rt, clock, 3)
+    stale = chunk_for(rt, sink, ramp(50, step=0.01), seq=1)  # in flight while the reset runs
+    _ask(rt, clock, {"op": "reset", "seed": 2})
+    rt.submit_chunk(stale)
+    run_ticks(rt, clock, 1)
+    assert rt.counters["chunks_pre_reset"] == 1 and rt.counters["chunks_accepted"] == 0
+    assert rt.executor.active_seq is None and rt.mode == "idle"
+    np.testing.assert_allclose(robot.sent[-1], al.REST)  # nothing of the old episode's plan ran
+    rt.submit_chunk(chunk_for(rt, sink, ramp(50, step=0.01), seq=2))  # from the reset tick's observation on
+    run_ticks(rt, clock, 1)
+    assert rt.counters["chunks_accepted"] == 1 and rt.executor.active_seq == 2 and rt.mode == "policy"
+
+
+def test_an_unknown_observation_before_the_reset_is_judged_by_its_stamp():
+    rt, robot, sink, clock = make_runtime(FakeEpisodicRobot("r1", alpha=1.0), obs_history=1)
+    run_ticks(rt, clock, 3)
+    old = sink.obs[0]  # forgotten (history 1): only its wall stamp says it predates the reset
+    _ask(rt, clock, {"op": "reset", "seed": 2})
+    rt.submit_chunk(chunk_for(rt, sink, ramp(50), seq=1, obs=old))
+    run_ticks(rt, clock, 1)
+    assert rt.counters["chunks_pre_reset"] == 1 and rt.counters["chunk_obs_unknown"] == 0
+
+
+def test_after_a_reset_no_observation_goes_out_until_new_frames_exist():
+    frames = {"top": np.zeros((4, 4, 3), np.uint8)}
+    robot = FakeEpisodicRobot("r1", alpha=1.0)
+    robot.connect()
+    sink, clock = ListSink(), ManualClock()
+    rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1"), sink, clock=clock, frames=lambda: dict(frames),
+                      on_reset=frames.clear)
+    run_ticks(rt, clock, 2)
+    _ask(rt, clock, {"op": "reset", "seed": 1})
+    run_ticks(rt, clock, 2)
+    assert len(sink.obs) == 2 and rt.counters["obs_held_for_frames"] == 3  # reset tick + 2
+    frames["top"] = np.ones((4, 4, 3), np.uint8)  # the grabber rendered the new scene
+    run_ticks(rt, clock, 1)
+    assert len(sink.obs) == 3 and sink.obs[-1].step == 3 and sink.obs[-1].images["top"].max() == 1
