@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -18,6 +19,7 @@ from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.tasks import plans
 from services.robot_sim.tasks.script import ArmScript
+from services.robot_sim.tasks.variation import OperatorVariation, vary
 
 RATE_MARGIN = 0.98  # the expert stays just inside the runtime's per-tick rate limit (robot_runtime.safety)
 HAND_SLICES = {"left": al.LEFT_HAND, "right": al.RIGHT_HAND}
@@ -50,17 +52,24 @@ class Scene:
 
 
 class Expert:
-    """Per-step joint targets from the task's plan: palm waypoints -> IK (warm-started), hands interpolated."""
+    """Per-step joint targets from the task's plan: palm waypoints -> IK (warm-started), hands interpolated.
 
-    def __init__(self, robot: MujocoRobot):
+    ``variation`` (an ``OperatorVariation``, seeded by ``seed``) makes each episode's plan operator-like: its pace,
+    pauses and free-space targets vary (``services.robot_sim.tasks.variation``); None plays the plan as written."""
+
+    def __init__(self, robot: MujocoRobot, variation: OperatorVariation | None = None, seed: int = 0):
         self.robot = robot
         self.kin = {side: ArmKinematics(side) for side in al.SIDES}
         self.scene = Scene(robot)
         q = robot.read_state().q
         self.q_cmd = q.copy()
+        self.q_start = q.copy()
         starts = {s: (self.kin[s].fk(q[ARM_SLICES[s]]), q[HAND_SLICES[s]]) for s in al.SIDES}
-        self.scene.scripts = {s: ArmScript(wps, *starts[s]) for s, wps in plans.make(robot.task.name, self.scene,
-                                                                                     starts).items()}
+        waypoints = plans.make(robot.task.name, self.scene, starts)
+        if variation is not None:
+            waypoints = {s: vary(wps, variation, np.random.default_rng([int(seed), al.SIDES.index(s), 31]))
+                         for s, wps in waypoints.items()}
+        self.scene.scripts = {s: ArmScript(wps, *starts[s]) for s, wps in waypoints.items()}
         self.ik_failures = 0
         self.rate_scaled = 0  # ticks the plan was slowed to respect the rate limit
         self.t = 0.0  # plan time
@@ -95,12 +104,17 @@ class Expert:
         for side, script in self.scene.scripts.items():
             pose, hand = script.target(self.scene, t)
             index, s, wp, end_pose = script.segment
-            if wp is not None and wp.joint_space:
+            if script.done and script.waypoints and script.waypoints[-1].home:  # the plan ended at home: stay there
+                q_arm = self.q_start[ARM_SLICES[side]].copy()
+            elif wp is not None and wp.joint_space:
                 seg = self._joint_seg.get(side)
                 if seg is None or seg[0] != index:  # a new free-space segment: solve its end once
                     q_from = q[ARM_SLICES[side]].copy()
-                    q_to, ok, _ = self.kin[side].ik_near(end_pose, q_from)
-                    self.ik_failures += int(not ok)
+                    if wp.home:  # back to the start joints themselves, not another IK branch of their palm pose
+                        q_to = self.q_start[ARM_SLICES[side]].copy()
+                    else:
+                        q_to, ok, _ = self.kin[side].ik_near(end_pose, q_from)
+                        self.ik_failures += int(not ok)
                     seg = self._joint_seg[side] = (index, q_from, q_to)
                 q_arm = seg[1] + s * (seg[2] - seg[1])
             else:
@@ -112,19 +126,23 @@ class Expert:
 
 
 def run_expert_episode(config: SimConfig, seed: int, store=None, robot: MujocoRobot | None = None,
-                       max_steps: int | None = None, stop_on_success: bool = False) -> dict:
-    """One expert episode in-process; records to ``store`` (an ``EpisodeStore``) when given."""
+                       max_steps: int | None = None, stop_on_success: bool = False,
+                       variation: OperatorVariation | None = None) -> dict:
+    """One expert episode in-process; records to ``store`` (an ``EpisodeStore``) when given. ``variation``: the
+    episode's operator-like variation (seeded by ``seed``; None: the plan as written)."""
     own = robot is None
     robot = robot or MujocoRobot(config.with_(seed=seed))
     try:
         robot.connect()
         info = robot.reset(config.task, seed)
-        expert = Expert(robot)
+        expert = Expert(robot, variation=variation, seed=seed)
         steps_max = max_steps or info["max_steps"]
         writer_cm = None
         if store is not None:
             writer_cm = store.begin_episode(source="R", instruction=robot.instruction, task=robot.task.name,
-                                            seed=int(seed), robot_id=robot.robot_id, generator="scripted_expert")
+                                            seed=int(seed), robot_id=robot.robot_id, generator="scripted_expert",
+                                            **({} if variation is None else
+                                               {"variation": dataclasses.asdict(variation)}))
         writer = writer_cm.__enter__() if writer_cm is not None else None
         try:
             steps = 0

@@ -23,5 +23,6 @@ def test_a_robot_job_records_the_expert_with_the_robot_cameras(tmp_path):
     assert ep.source == "R" and ep.meta["task"] == "pick_place" and ep.meta["success"]
     assert ep.meta["job"] == {"source": "R", "task": "pick_place", "index": 2, "seed": job_seed("R", 2)}
     assert ep.cameras == ("top", "wrist_left", "wrist_right") and ep.frame("top", 0).shape == (24, 32, 3)
-    assert np.all(np.isfinite(ep.action)) and al.within_limits(ep.action) and ep.dq is not None
+    assert np.all(np.isfinite(ep.action)) and ep.dq is not None
+    assert al.within_limits(ep.action, tol=1e-6)  # stored float32: a command at a limit rounds by half an ulp
     assert done_jobs(store) == {("R", "pick_place", 2): ({0}, 1)}

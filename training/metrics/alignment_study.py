@@ -25,6 +25,7 @@ import numpy as np
 
 from services.robot_sim.avatar import HumanScene
 from services.robot_sim.tasks import make_task
+from services.robot_sim.tasks.variation import OperatorVariation
 from services.teleop.expert_replay import ExpertTrajectory
 from services.teleop.ik import DEMO_POSTURE
 from shared import action_layout as al
@@ -53,13 +54,14 @@ def converted(rec, posture: dict, segments) -> list[np.ndarray]:
     return [actions[nearest(tl, np.asarray(seg.t))[0]] for seg in segments]
 
 
-def human_job(source: str, task: str, index: int) -> dict[str, list[np.ndarray]]:
+def human_job(source: str, task: str, index: int, variation: OperatorVariation | None = None
+              ) -> dict[str, list[np.ndarray]]:
     """One HT/G job as the generator makes it (without images): {variant: actions of each curated segment}."""
     seed = job_seed(source, index)
     out = {}
     for style_name, style, iks in (("full deviation", FULL_DEVIATION, IK_VARIANTS),
                                    ("default style", HumanStyle(), {"posture": DEMO_POSTURE})):
-        rec = make_task_recording(source, task, seed, style=style, render=False)
+        rec = make_task_recording(source, task, seed, style=style, render=False, variation=variation)
         if inject_defects is not None:
             rec = inject_defects(rec, np.random.default_rng([seed, 97]))
         segments, _ = convert.segments_of(rec)
@@ -90,15 +92,18 @@ def measure(human: np.ndarray, robot: np.ndarray, rng: np.random.Generator, samp
     return action_alignment(a, b), len(a), len(b)
 
 
-def run(task: str, jobs: int, out: Path, docs: Path | None = None, seed: int = 0) -> dict:
+def run(task: str, jobs: int, out: Path, docs: Path | None = None, seed: int = 0,
+        variation: OperatorVariation | None = None) -> dict:
+    """``variation``: the expert's operator-like variation for R's plans and the plans the avatar performs (the
+    generator's default, ``OperatorVariation()``), or None (the plan as written, what the study first measured)."""
     out.mkdir(parents=True, exist_ok=True)
-    plans = [expert_plan(task, job_seed("R", k)) for k in range(jobs)]
+    plans = [expert_plan(task, job_seed("R", k), variation=variation) for k in range(jobs)]
     robot = np.concatenate([p[0] for p in plans])
     rows, sets = [], {"R": robot}
     pooled: dict[tuple[str, str], list] = {}
     for source in ("HT", "G"):
         for k in range(jobs):
-            for ik, segs in human_job(source, task, k).items():
+            for ik, segs in human_job(source, task, k, variation).items():
                 pooled.setdefault((source, ik), []).extend(segs)
             print(f"{source} job {k + 1}/{jobs}", flush=True)
     for k, (actions, info) in enumerate(plans):
@@ -125,6 +130,7 @@ def run(task: str, jobs: int, out: Path, docs: Path | None = None, seed: int = 0
     r_b = np.concatenate([plans[k][0] for k in halves[jobs // 2:]])
     ceil = action_alignment(r_a, r_b)
     result = {"task": task, "jobs": jobs, "robot_frames": int(len(robot)), "rows": rows,
+              "variation": None if variation is None else dataclasses.asdict(variation),
               "r_vs_r_halves": {"iou_pca": round(ceil.support.iou, 4), "mean_ovl": round(ceil.mean_ovl, 4),
                                 "frames": [int(len(r_a)), int(len(r_b))]},
               "spread": spread_table(sets)}
@@ -142,11 +148,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="folder for study.json")
     p.add_argument("--docs", help="folder for the HT-vs-R PNGs (action_alignment_{pca,kde}_{before,posture,after}.png)")
     p.add_argument("--seed", type=int, default=0, help="frame-sampling seed")
+    p.add_argument("--variation", default="operator", choices=("operator", "none"),
+                   help="the expert's operator-like variation for every plan (operator: the generator's default; "
+                        "none: each plan as written)")
     args = p.parse_args(argv)
     if args.jobs < 2:
         print("error: --jobs: need at least 2", file=sys.stderr)
         return 2
-    run(args.task, args.jobs, Path(args.out), Path(args.docs) if args.docs else None, args.seed)
+    run(args.task, args.jobs, Path(args.out), Path(args.docs) if args.docs else None, args.seed,
+        OperatorVariation() if args.variation == "operator" else None)
     return 0
 
 

@@ -48,7 +48,7 @@ def plan(scene, starts) -> dict:
         Waypoint(0.5, None, HAND_THUMB_IN, "release_lid"),
         Waypoint(0.3, None, HAND_OPEN, "open_hand"),
         Waypoint(0.7, _shift(dz=0.08), None, "retreat"),
-        Waypoint(1.5, _fixed(starts["left"][0]), None, "home", joint_space=True),
+        Waypoint(1.5, _fixed(starts["left"][0]), None, "home", joint_space=True, home=True),
     ]
     lid_open = lambda s: (s.task.lid_opening(s.robot.data) > LID_OPEN_M  # noqa: E731
                           and s.label("left") in ("retreat", "home", "done"))
@@ -56,6 +56,6 @@ def plan(scene, starts) -> dict:
         Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
         *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
         *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z),
-        Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True),
+        Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True, home=True),
     ]
     return {"left": left, "right": right}

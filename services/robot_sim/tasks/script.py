@@ -47,6 +47,7 @@ class Waypoint:
     wait_until: Callable[[Any], bool] | None = None
     timeout: float = 10.0
     joint_space: bool = False  # free-space move: interpolate joints towards the IK of the end pose
+    home: bool = False  # joint-space move back to the joints the arm started the plan at (``pose``: their palm pose)
 
 
 def interpolate_pose(a: pin.SE3, b: pin.SE3, s: float) -> pin.SE3:

@@ -19,6 +19,7 @@ import json  # noqa: E402
 import sys  # noqa: E402
 
 from shared.episodes import EpisodeStore  # noqa: E402
+from services.robot_sim.tasks.variation import OperatorVariation  # noqa: E402
 from training.data.generate.hb import PRIMITIVES  # noqa: E402
 from training.data.generate.shards import Shard, run_local, run_shard  # noqa: E402
 from training.data.generate.sources import BROAD, DEFAULT_EPISODES, GenConfig, check_job  # noqa: E402
@@ -49,6 +50,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--primitives", default=",".join(PRIMITIVES), help="HB: comma-separated, of "
                    + ", ".join(PRIMITIVES))
     p.add_argument("--no-defects", action="store_true", help="do not inject recording defects")
+    p.add_argument("--no-variation", action="store_true", help="R / HT / G: play the expert's plan as written (no "
+                   "operator-like pace, pauses and free-space offsets)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--discard-partials", action="store_true", help="first delete unfinished episode folders left "
                    "by killed runs (only while no other generator writes into --out)")
@@ -70,7 +73,8 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     a = parse(argv)
-    cfg = GenConfig(hw=a.hw, seed=a.seed, defects=not a.no_defects, primitives=a.primitives)
+    cfg = GenConfig(hw=a.hw, seed=a.seed, defects=not a.no_defects, primitives=a.primitives,
+                    variation=None if a.no_variation else OperatorVariation())
     common = (a.out, a.source, a.task, a.episodes)
     discarded = EpisodeStore(a.out).discard_partials() if a.discard_partials else 0
     if a.engine == "ray":

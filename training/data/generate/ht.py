@@ -21,6 +21,7 @@ from services.robot_sim.config import SimConfig
 from services.robot_sim.expert import Expert
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.tasks import make_task
+from services.robot_sim.tasks.variation import OperatorVariation
 from services.teleop.expert_replay import ExpertTrajectory, OperatorGeometry
 from services.teleop.synthetic import SyntheticConfig
 from training.data.generate.human import Rig, record
@@ -35,15 +36,17 @@ CONTROLLER_GLOVE = SyntheticConfig(rate_hz=90.0, position_noise_m=1e-3, rotation
 EXPERT_TRIES = 3
 
 
-def expert_plan(task: str, seed: int, tries: int = EXPERT_TRIES) -> tuple[np.ndarray, dict]:
-    """The expert's commands (T, 24) for the scene of ``seed`` (physics, no rendering). A failed run is retried on
-    a derived seed (``result["scene_seed"]`` says which scene the plan is for)."""
+def expert_plan(task: str, seed: int, tries: int = EXPERT_TRIES, variation: OperatorVariation | None = None
+                ) -> tuple[np.ndarray, dict]:
+    """The expert's commands (T, 24) for the scene of ``seed`` (physics, no rendering), with the operator-like
+    ``variation`` seeded by the scene seed (None: the plan as written). A failed run is retried on a derived seed
+    (``result["scene_seed"]`` says which scene the plan is for)."""
     result: dict = {}
     with MujocoRobot(SimConfig(task=task, render=False)) as robot:
         for k in range(tries):
             scene_seed = int(seed) + 7919 * k
             info = robot.reset(task, scene_seed)
-            expert, actions = Expert(robot), []
+            expert, actions = Expert(robot, variation=variation, seed=scene_seed), []
             while len(actions) < info["max_steps"] and not expert.done:
                 actions.append(robot.send_joint_target(expert.act()))
             status = robot.task_status()
@@ -64,11 +67,12 @@ def tracker_for(source: str, seed: int) -> SyntheticConfig:
 
 
 def make_task_recording(source: str, task: str, seed: int, hw=(96, 128), style: HumanStyle = HumanStyle(),
-                        render: bool = True) -> HumanRecording:
-    """One HT or G recording of ``task`` for ``seed``."""
+                        render: bool = True, variation: OperatorVariation | None = None) -> HumanRecording:
+    """One HT or G recording of ``task`` for ``seed``; the person performs the expert's plan for the scene with
+    ``variation`` (``expert_plan``)."""
     if source not in ("HT", "G"):
         raise ValueError(f"source: expected 'HT' or 'G', got {source!r}")
-    actions, plan = expert_plan(task, seed)
+    actions, plan = expert_plan(task, seed, variation=variation)
     traj = ExpertTrajectory.from_actions(actions)
     draw = StyleDraw.sample(style, traj.duration, seed)
     rng = np.random.default_rng([seed, 5])
@@ -78,4 +82,5 @@ def make_task_recording(source: str, task: str, seed: int, hw=(96, 128), style: 
     with HumanScene(t, hw=hw, seed=plan["scene_seed"], skin=skin, renderer=render) as scene:
         return record(scene, styled(traj, draw, style), rig, source=source, instruction=t.instruction, seed=seed,
                       render=render, meta={"task": task, **plan, "style": draw.as_meta(), "skin": list(skin),
+                            "plan_variation": None if variation is None else dataclasses.asdict(variation),
                             "object_categories": list(t.object_categories)})

@@ -122,6 +122,7 @@ def shard_argv(root, source: str, task: str, episodes: int, shard: Shard, cfg: G
             str(episodes), "--shard", f"{shard.index}/{shard.count}", "--out", str(root), "--seed", str(cfg.seed),
             "--hw", f"{cfg.hw[0]}x{cfg.hw[1]}"]
     argv += ["--primitives", ",".join(cfg.primitives)]
+    argv += [] if cfg.variation is not None else ["--no-variation"]
     return argv + ([] if cfg.defects else ["--no-defects"]) + ([] if progress else ["--no-progress"])
 
 

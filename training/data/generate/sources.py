@@ -20,6 +20,7 @@ import numpy as np
 from services.robot_sim.config import SimConfig
 from services.robot_sim.expert import run_expert_episode
 from services.robot_sim.tasks import make_task
+from services.robot_sim.tasks.variation import OperatorVariation
 from shared.episodes import EpisodeStore
 from training.data.generate import convert
 from training.data.generate.hb import PRIMITIVES, make_broad_recording
@@ -47,6 +48,9 @@ class GenConfig:
     defect_rates: dict = field(default_factory=dict)  # passed to inject_defects (its defaults when empty)
     curation: object = None  # a CurationConfig (curate's default when None)
     primitives: tuple[str, ...] = tuple(PRIMITIVES)  # HB: the primitives drawn from
+    # the expert's operator-like variation (pace, pauses, free-space targets; seeded per job): R's episodes and the
+    # plans the avatar performs for HT / G. None: the plan as written (every episode of a scene the same path).
+    variation: OperatorVariation | None = OperatorVariation()
 
 
 def check_job(source: str, task: str) -> None:
@@ -64,7 +68,7 @@ def job_seed(source: str, index: int, base: int = 0) -> int:
 def human_recording(source: str, task: str, seed: int, cfg: GenConfig) -> HumanRecording:
     if source == "HB":
         return make_broad_recording(seed, hw=cfg.hw, primitives=cfg.primitives)
-    return make_task_recording(source, task, seed, hw=cfg.hw)
+    return make_task_recording(source, task, seed, hw=cfg.hw, variation=cfg.variation)
 
 
 class _Tagged:
@@ -87,7 +91,7 @@ def run_job(store: EpisodeStore, source: str, task: str, index: int, cfg: GenCon
     if source == "R":
         tagged = _Tagged(store, job=job, segment=0, segments_total=1,
                          object_categories=list(make_task(task).object_categories))
-        run_expert_episode(SimConfig(task=task, image_hw=tuple(cfg.hw)), seed, store=tagged)
+        run_expert_episode(SimConfig(task=task, image_hw=tuple(cfg.hw)), seed, store=tagged, variation=cfg.variation)
         return [w.committed_path for w in tagged.writers if w.committed_path is not None]
     rec = human_recording(source, task, seed, cfg)
     defects = None
