@@ -119,18 +119,16 @@ def test_a_person_holding_still_at_rest_converts_to_a_still_robot():
 
 
 def test_the_converted_expert_plan_reproduces_the_expert_on_its_branch():
-    """The open_box expert's own plan performed cleanly (no style, no noise) and converted: the right arm within
-    0.05 rad per joint on average of the expert's commands; the left arm's joints 1, 2, 3, 5 too, and joints 4 + 6
-    (the angle about their common axis, what the palm sees near joint 5 = 0). What is left is the left arm's
-    joint-4/joint-6 split: the expert rests at (-0.25, +0.25) after its joint-space return, the conversion at the
-    rest posture (0, 0); the palm is the same within 1 cm."""
+    """The open_box expert's own plan performed cleanly (no style, no noise) and converted: both arms within 0.05 rad
+    per joint on average of the expert's commands, the left arm's joint-4/joint-6 split included (the expert's home
+    move ends at the start joints, where the conversion rests; it used to end at another IK branch of the rest palm
+    pose, (-0.25, +0.25)); the palm within 1 cm."""
     actions, info = expert_plan("open_box", 0)
     got = clean_replay("open_box", actions, info["scene_seed"])["no style, posture IK"][0]
     n = min(len(got), len(actions))
     err = np.abs(got[:n] - actions[:n])
     assert err[:, al.RIGHT_ARM].mean(axis=0).max() < 0.05, err[:, al.RIGHT_ARM].mean(axis=0)
-    assert err[:, L][:, [0, 1, 2, 4]].mean(axis=0).max() < 0.05
-    assert np.abs((got[:n, L][:, 3] + got[:n, L][:, 5]) - (actions[:n, L][:, 3] + actions[:n, L][:, 5])).mean() < 0.05
+    assert err[:, L].mean(axis=0).max() < 0.05, err[:, L].mean(axis=0)
     ik = DualArmIK()
     palm = [np.linalg.norm(ik.fk("left", a).translation - ik.fk("left", b).translation)
             for a, b in zip(got[:n, L], actions[:n, L])]
