@@ -27,6 +27,7 @@ class RuntimeConfig:
     takeover_hand_tolerance: float = 0.35
     preview_window_s: float = 0.5  # a teleop command this recent counts as the operator's preview at a request
     obs_history: int = 512  # published observations remembered for latency-aware chunk starts
+    reset_frames_wait: int = 30  # ticks an observation waits after a reset for frames of the new scene, at most
     source: str = "robot_runtime"  # header.source of what the runtime publishes, e.g. "piper_driver/robot0"
 
 

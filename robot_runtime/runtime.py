@@ -58,7 +58,7 @@ class RobotRuntime:
         self.mode = "idle"
         self._obs_stamps: OrderedDict[int, int] = OrderedDict()
         self._episode_seq, self._episode_ns = 0, 0  # first observation seq / wall stamp of the current episode
-        self._frames_pending = False  # after a reset, until the frames are from the new episode
+        self._frames_pending: int | None = None  # the reset's tick, until the frames are from the new episode
         self._teleop: tuple[np.ndarray, float] | None = None  # newest teleop target and its arrival time
         self._raw_target: np.ndarray | None = None  # the newest un-filtered target of the active source
         self._stop_target: np.ndarray | None = None
@@ -283,7 +283,7 @@ class RobotRuntime:
         self._episode_seq, self._episode_ns = self.tick_index, time.time_ns()  # this tick's observation is the first
         if self.on_reset is not None:
             self.on_reset()
-            self._frames_pending = True
+            self._frames_pending = self.tick_index
         self.counters["episode_resets"] += 1
         return plain(info or {})
 
@@ -301,11 +301,14 @@ class RobotRuntime:
     def _publish_obs(self, k: int, state) -> None:
         sent = self.last_sent if self.last_sent is not None else state.last_command
         images = self.frames()
-        if self._frames_pending:
-            if not images:  # the frames are the previous episode's until the grabber renders the new scene
-                self.counters["obs_held_for_frames"] += 1
+        if self._frames_pending is not None:
+            if not images and k - self._frames_pending < self.cfg.reset_frames_wait:
+                self.counters["obs_held_for_frames"] += 1  # until the grabber rendered the new scene
                 return
-            self._frames_pending = False
+            if not images:
+                log.warning("no camera frames %d ticks after the episode reset: publishing without images",
+                            self.cfg.reset_frames_wait)
+            self._frames_pending = None
         msg = Observation.create(
             seq=k, source=self.cfg.source, robot_id=self.cfg.robot_id, step=self.episode_step,
             q=np.asarray(state.q, np.float32), dq=np.asarray(state.dq, np.float32),

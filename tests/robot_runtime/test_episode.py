@@ -127,3 +127,17 @@ def test_after_a_reset_no_observation_goes_out_until_new_frames_exist():
     frames["top"] = np.ones((4, 4, 3), np.uint8)  # the grabber rendered the new scene
     run_ticks(rt, clock, 1)
     assert len(sink.obs) == 3 and sink.obs[-1].step == 3 and sink.obs[-1].images["top"].max() == 1
+
+
+def test_observations_resume_without_images_when_no_frame_comes_after_a_reset():
+    frames = {"top": np.zeros((4, 4, 3), np.uint8)}
+    robot = FakeEpisodicRobot("r1", alpha=1.0)
+    robot.connect()
+    sink, clock = ListSink(), ManualClock()
+    rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1", reset_frames_wait=5), sink, clock=clock,
+                      frames=lambda: dict(frames), on_reset=frames.clear)
+    run_ticks(rt, clock, 1)
+    _ask(rt, clock, {"op": "reset", "seed": 1})  # the renderer never delivers again
+    run_ticks(rt, clock, 6)
+    assert rt.counters["obs_held_for_frames"] == 5 and len(sink.obs) == 3  # held 5 ticks, then published anyway
+    assert sink.obs[-1].images == {} and sink.obs[-1].step == 6
