@@ -98,9 +98,17 @@ def test_two_process_gloo_ddp_matches_one_process(stores, tmp_path):
     assert worst < 1e-5, worst
     assert one["loss"] == pytest.approx(two["loss"], rel=1e-5)
     # and training moved the weights (the comparison is not between two untouched inits)
-    init = _cli([*common, "--out", str(tmp_path / "zero"), "--until-step", "0"])
+    init = _cli([*common, "--out", str(tmp_path / "zero"), "--until-step", "0", "--threads", "1"])
     z = _weights(Path(init["checkpoint"]))
     assert max(float((a[k].float() - z[k].float()).abs().max()) for k in a) > 1e-4
+
+
+def test_threads_must_be_positive(capsys):
+    from training.train.__main__ import parse
+
+    with pytest.raises(SystemExit):
+        parse(["--config", "test-tiny-stage3", "--data", "x", "--out", "y", "--threads", "0"])
+    assert "--threads: must be >= 1" in capsys.readouterr().err
 
 
 def test_failed_demonstrations_are_left_out(stores, tmp_path):
