@@ -113,13 +113,19 @@ def test_an_unknown_observation_before_the_reset_is_judged_by_its_stamp():
     assert rt.counters["chunks_pre_reset"] == 1 and rt.counters["chunk_obs_unknown"] == 0
 
 
-def test_after_a_reset_no_observation_goes_out_until_new_frames_exist():
-    frames = {"top": np.zeros((4, 4, 3), np.uint8)}
+def _with_frames(frames: dict, **cfg):
+    """A runtime whose frames are ``frames`` and whose reset empties them (what FrameGrabber.invalidate does)."""
     robot = FakeEpisodicRobot("r1", alpha=1.0)
     robot.connect()
     sink, clock = ListSink(), ManualClock()
-    rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1"), sink, clock=clock, frames=lambda: dict(frames),
+    rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1", **cfg), sink, clock=clock, frames=lambda: dict(frames),
                       on_reset=frames.clear)
+    return rt, sink, clock
+
+
+def test_after_a_reset_no_observation_goes_out_until_new_frames_exist():
+    frames = {"top": np.zeros((4, 4, 3), np.uint8)}
+    rt, sink, clock = _with_frames(frames)
     run_ticks(rt, clock, 2)
     _ask(rt, clock, {"op": "reset", "seed": 1})
     run_ticks(rt, clock, 2)
@@ -131,11 +137,7 @@ def test_after_a_reset_no_observation_goes_out_until_new_frames_exist():
 
 def test_observations_resume_without_images_when_no_frame_comes_after_a_reset():
     frames = {"top": np.zeros((4, 4, 3), np.uint8)}
-    robot = FakeEpisodicRobot("r1", alpha=1.0)
-    robot.connect()
-    sink, clock = ListSink(), ManualClock()
-    rt = RobotRuntime(robot, RuntimeConfig(robot_id="r1", reset_frames_wait=5), sink, clock=clock,
-                      frames=lambda: dict(frames), on_reset=frames.clear)
+    rt, sink, clock = _with_frames(frames, reset_frames_wait=5)
     run_ticks(rt, clock, 1)
     _ask(rt, clock, {"op": "reset", "seed": 1})  # the renderer never delivers again
     run_ticks(rt, clock, 6)
