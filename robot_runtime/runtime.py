@@ -197,15 +197,19 @@ class RobotRuntime:
         self._log_rejected(logging.WARNING, "chunk seq %d from %r rejected: %s", chunk.header.seq,
                            chunk.header.source, reason)
 
+    def _known_obs(self, chunk: ActionChunk) -> bool:
+        """Is the chunk's observation one this runtime published recently (seq and stamp match)?"""
+        return self._obs_stamps.get(chunk.obs_seq) == chunk.obs_stamp_ns
+
     def _before_episode(self, chunk: ActionChunk) -> bool:
         """Was the chunk computed from an observation published before the current episode's reset?"""
-        if self._obs_stamps.get(chunk.obs_seq) == chunk.obs_stamp_ns:
+        if self._known_obs(chunk):
             return chunk.obs_seq < self._episode_seq
         return chunk.obs_stamp_ns < self._episode_ns  # not one of our recent observations: by its stamp
 
     def _first_tick(self, chunk: ActionChunk, k: int) -> int:
         """The tick the chunk's step 0 was meant for: one after the observation it was computed from."""
-        if self._obs_stamps.get(chunk.obs_seq) == chunk.obs_stamp_ns:
+        if self._known_obs(chunk):
             return chunk.obs_seq + 1
         # not one of our recent observations (too old, another run): estimate the lateness from its stamp
         self.counters["chunk_obs_unknown"] += 1
