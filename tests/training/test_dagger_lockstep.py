@@ -20,6 +20,7 @@ from shared import action_layout as al
 from shared.episodes import EpisodeStore
 from shared.messages import Observation
 from tests.conftest import eventually, spawn, stop, wait_line
+from tests.training.eval_rig import CAMERA_HW, one_thread, tiny_checkpoint  # noqa: F401 (fixture)
 from training.dagger.config import DaggerConfig
 from training.dagger.lockstep import LockstepEpisode, collect_dagger, record
 from training.dagger.policies import as_chunk_fn, hold_policy
@@ -144,3 +145,19 @@ def test_bad_collector_input_names_the_field(tmp_path):
         infer(obs)
     with pytest.raises(KeyError, match="valid: open_box, pick_place"):
         collect_dagger(hold_policy, "stack_cups", [1], EpisodeStore(tmp_path / "s"))
+
+
+def test_cameras_render_at_the_checkpoints_resolution(tmp_path, one_thread):  # noqa: F811 (fixture)
+    """A checkpoint is only served observations at its camera_hw; collecting with one must render at it (the
+    default image size, 240 x 320, made the policy reject every observation)."""
+    ckpt = tiny_checkpoint(tmp_path / "tiny.safetensors")
+    assert DaggerConfig().image_hw_for(ckpt) == CAMERA_HW == DaggerConfig().image_hw_for(str(ckpt))
+    assert DaggerConfig(image_hw=(60, 80)).image_hw_for(ckpt) == (60, 80)
+    assert DaggerConfig().image_hw_for(hold_policy) == (240, 320)
+    with pytest.raises(ValueError, match="not a readable safetensors"):
+        DaggerConfig().image_hw_for(tmp_path / "missing.safetensors")
+    store = EpisodeStore(tmp_path / "dagger")
+    summary = collect_dagger(ckpt, "pick_place", [3], store, DaggerConfig(render=True, keep_failed=True))
+    assert summary["episodes_run"] == 1
+    (index,) = store.episode_indices()  # the untrained policy stalls; the kept (recovered or not) takeover episode
+    assert store.load(index).frames("top")[0].shape == (*CAMERA_HW, 3)

@@ -244,11 +244,12 @@ def collect_dagger(policy, task: str, seeds: Iterable[int], store: EpisodeStore,
                    config: DaggerConfig = DaggerConfig(), progress=None) -> dict:
     """Collect one DAgger episode per seed (seeds the store has seen are skipped); returns the summary.
     ``progress(result)`` is called after each episode."""
+    hw = config.image_hw_for(policy)
     infer, policy_id = as_chunk_fn(policy, device=config.policy_device, seed=config.policy_seed)
     seen = done_seeds(store, task)
     todo = [int(s) for s in seeds if int(s) not in seen]
     skipped = [int(s) for s in seeds if int(s) in seen]
-    sim = SimConfig(robot_id=config.runtime.robot_id, task=task, render=config.render, image_hw=config.image_hw,
+    sim = SimConfig(robot_id=config.runtime.robot_id, task=task, render=config.render, image_hw=hw,
                     cameras=config.cameras, seed=todo[0] if todo else 0)
     results, t0 = [], time.perf_counter()
     with MujocoRobot(sim) as robot, MujocoRobot(sim.with_(render=False)) as shadow:

@@ -227,7 +227,9 @@ def collect_over_processes(checkpoint, bad_policy: str | None, task: str, seeds,
     results, t0 = [], time.perf_counter()
     with (contextlib.nullcontext(str(work_dir)) if work_dir else tempfile.TemporaryDirectory(prefix="dagger-")) as work:
         c = Loop(config, Path(work))
-        cams = ("--camera-hz", "10") if config.render else ("--no-render", "--camera-hz", "0")
+        h, w = config.image_hw_for(checkpoint)
+        cams = (("--camera-hz", "10", "--image-height", str(h), "--image-width", str(w)) if config.render
+                else ("--no-render", "--camera-hz", "0"))
         policy = (("services.inference", "--checkpoint", str(checkpoint), "--port", "0", "--device",
                    config.policy_device) if checkpoint else ("training.dagger.policy_service", "--policy", bad_policy,
                                                              "--no-http"))
