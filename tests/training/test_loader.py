@@ -177,3 +177,39 @@ def test_camera_slots_let_ego_sources_fill_the_policy_cameras(tmp_path):
     assert batch["image_mask"]["wrist_left"].tolist() == [s == "R" for s in batch["source"]]
     with pytest.raises(KeyError, match=r"cameras: \['wrist_left'\] not recorded"):
         load_window(cat, 0, 0, cameras=slots)
+
+
+def _dagger_store(root):
+    """R: one plain demo (20 steps) and one DAgger recovery (40 steps, the operator engaged from step 15)."""
+    write_store(root / "r", "R", [20], source_k=3, cameras=("top",), hw=(16, 16))
+    store = EpisodeStore(root / "dagger")
+    with store.begin_episode(source="R", instruction="recover", task="pick_place", seed=7, intervention=True,
+                             generator="dagger") as w:
+        for t in range(40):
+            a = action_value(4, 0, t)
+            w.add_step(q=a - 0.5, action=a, images={"top": np.zeros((16, 16, 3), np.uint8)}, intervention=t >= 15,
+                       stamp_ns=int(t * 1e9 / 30))
+    return [root / "r", root / "dagger"]
+
+
+def test_dagger_episodes_train_only_from_the_takeover_on(tmp_path):
+    """Before the takeover a DAgger episode's actions are the failing policy's own: no window starts there."""
+    from training.train.batches import StratifiedBatches
+    roots = _dagger_store(tmp_path)
+    cat = EpisodeCatalog.open(roots)
+    (plain, rec) = cat.episodes
+    assert (plain.first_step, plain.train_steps, rec.first_step, rec.train_steps) == (0, 20, 15, 25)
+    assert cat.frames_per_source() == {"R": 45}
+    _, ep, step = MixSampler(cat, {"R": 1.0}, seed=0).draw(20_000)
+    assert step[ep == 1].min() == 15 and step[ep == 1].max() == 39 and step[ep == 0].max() == 19
+    assert np.mean(ep == 1) == pytest.approx(25 / 45, abs=0.02)  # uniform over the trainable frames
+    batches = StratifiedBatches(cat, {"R": 1.0}, 32, seed=1)
+    rows = [batches.batch(k) for k in range(50)]
+    assert min(int(t) for e, ts, _ in rows for t in ts[e == 1]) == 15
+    rec_ep = cat.episode(1)
+    want = NormStats.from_data(np.concatenate([cat.episode(0).q, rec_ep.q[15:]]),
+                               np.concatenate([cat.episode(0).action, rec_ep.action[15:]]))
+    got = mix_norm_stats(cat)
+    np.testing.assert_allclose(got.action_mean, want.action_mean, rtol=1e-6)
+    every = EpisodeCatalog.open(roots, intervention_labels=False)
+    assert every.episodes[1].first_step == 0 and every.frames_per_source() == {"R": 60}

@@ -32,12 +32,21 @@ from training.policy.stats import NormStats
 
 
 def uniform_frames(rng: np.random.Generator, episodes: np.ndarray, cum_steps: np.ndarray,
-                   n: int) -> tuple[np.ndarray, np.ndarray]:
+                   n: int, first: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``n`` (episode, step) pairs drawn uniformly over every frame of ``episodes`` (``cum_steps``: the cumulative
-    step counts of those episodes), so a long episode gives proportionally more windows."""
+    counts of their trainable steps), so a long episode gives proportionally more windows; ``first``: each
+    episode's first trainable step (``EpisodeRef.first_step``), added to the drawn step."""
     flat = rng.integers(0, cum_steps[-1], size=n)
     j = np.searchsorted(cum_steps, flat, side="right")
-    return episodes[j], flat - np.concatenate([[0], cum_steps[:-1]])[j]
+    t = flat - np.concatenate([[0], cum_steps[:-1]])[j]
+    return episodes[j], t if first is None else t + first[j]
+
+
+def trainable_spans(catalog: EpisodeCatalog, positions: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """(cumulative trainable step counts, first trainable steps) of the episodes at ``positions``, as
+    ``uniform_frames`` takes them."""
+    refs = [catalog.episodes[e] for e in positions]
+    return np.cumsum([r.train_steps for r in refs]), np.array([r.first_step for r in refs], np.int64)
 
 
 class MixSampler:
@@ -55,7 +64,7 @@ class MixSampler:
         self.sources = sorted(self.weights)
         self._p = np.array([self.weights[s] for s in self.sources])
         self._eps = {s: np.array(groups[s]) for s in self.sources}
-        self._cum = {s: np.cumsum([catalog.episodes[e].num_steps for e in groups[s]]) for s in self.sources}
+        self._span = {s: trainable_spans(catalog, groups[s]) for s in self.sources}
         self.rng = np.random.Generator(np.random.PCG64(seed))
 
     def draw(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,7 +73,7 @@ class MixSampler:
         ep, step = np.empty(n, np.int64), np.empty(n, np.int64)
         for k, s in enumerate(self.sources):
             sel = np.flatnonzero(src == k)
-            ep[sel], step[sel] = uniform_frames(self.rng, self._eps[s], self._cum[s], len(sel))
+            ep[sel], step[sel] = uniform_frames(self.rng, self._eps[s], self._span[s][0], len(sel), self._span[s][1])
         return src, ep, step
 
 
@@ -165,12 +174,13 @@ def mix_norm_stats(catalog: EpisodeCatalog, weights: Mapping[str, float] | None 
                    num_samples: int = 200_000) -> NormStats:
     """Normalisation statistics (mu, sigma of paper eq. (23), Appendix A) for q and the actions over the mix a
     training run samples: ``num_samples`` frames drawn by ``weights`` (``NormStats.from_data`` on them). Without
-    weights: every frame of every episode once (the pooled data)."""
+    weights: every trainable frame of every episode once (the pooled data)."""
     if weights is None:
-        eps = [catalog.episode(e) for e in range(len(catalog)) if catalog.episodes[e].num_steps]
-        if not eps:
+        spans = [(catalog.episode(e), r.first_step) for e, r in enumerate(catalog.episodes) if r.train_steps]
+        if not spans:
             raise ValueError("catalog: no non-empty episodes to compute statistics from")
-        return NormStats.from_data(np.concatenate([ep.q for ep in eps]), np.concatenate([ep.action for ep in eps]))
+        return NormStats.from_data(np.concatenate([ep.q[f:] for ep, f in spans]),
+                                   np.concatenate([ep.action[f:] for ep, f in spans]))
     if num_samples < 1:
         raise ValueError(f"num_samples: must be >= 1, got {num_samples}")
     _, eps, steps = MixSampler(catalog, weights, seed).draw(num_samples)

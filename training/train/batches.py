@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from training.data.catalog import EpisodeCatalog
-from training.data.loader import uniform_frames
+from training.data.loader import trainable_spans, uniform_frames
 from training.data.mixes import check_weights
 
 
@@ -48,14 +48,14 @@ class StratifiedBatches:
             raise ValueError(f"mix: source(s) {missing} have a positive weight but no episodes in the data "
                              f"(episodes per source: {have})")
         self._eps = {s: np.array(groups[s]) for s in self.weights}
-        self._cum = {s: np.cumsum([catalog.episodes[e].num_steps for e in groups[s]]) for s in self.weights}
+        self._span = {s: trainable_spans(catalog, groups[s]) for s in self.weights}
 
     def batch(self, k: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """(episode positions, steps, source per row) of global batch ``k``."""
         rng = np.random.Generator(np.random.PCG64([self.seed, int(k)]))
         eps, steps, srcs = [], [], []
         for s, n in per_source_counts(self.weights, self.batch_size, k).items():
-            e, t = uniform_frames(rng, self._eps[s], self._cum[s], n)
+            e, t = uniform_frames(rng, self._eps[s], self._span[s][0], n, self._span[s][1])
             eps.append(e)
             steps.append(t)
             srcs += [s] * n
