@@ -103,3 +103,27 @@ def test_status_dicts_are_read_and_a_missing_field_is_named():
     with pytest.raises(KeyError, match="valid: open_box, pick_place"):
         detector_config("stack_cups")
 
+
+
+@pytest.mark.parametrize("task, seeds", [("pick_place", (200003,)), ("open_box", (200004,))])
+def test_the_task_defaults_do_not_fire_on_the_scripted_expert(task, seeds):
+    """A demonstrator doing the task is no failure: the slowest seeds measured (the longest wait between subtask
+    latches, 4.7 s / 6.9 s with operator variation) run to success without the default detector firing."""
+    from services.robot_sim.config import SimConfig
+    from services.robot_sim.expert import Expert
+    from services.robot_sim.mujoco_robot import MujocoRobot
+    from services.robot_sim.tasks.variation import OperatorVariation
+    from training.dagger.scene import task_sample
+    with MujocoRobot(SimConfig(task=task, render=False)) as robot:
+        for seed in seeds:
+            info = robot.reset(task, seed)
+            expert, det = Expert(robot, variation=OperatorVariation(), seed=seed), FailureDetector(
+                detector_config(task), info["max_steps"])
+            for k in range(info["max_steps"]):
+                robot.send_joint_target(expert.act())
+                sample = task_sample(robot)
+                f = det.update(sample)
+                assert f is None, f"{task} seed {seed}: fired on the expert: {f}"
+                if sample.success:
+                    break
+            assert sample.success, f"{task} seed {seed}: the expert did not succeed"

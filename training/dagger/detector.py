@@ -48,9 +48,13 @@ class DetectorConfig:
         return replace(self, **changes)
 
 
+# Set from the scripted expert with operator variation (12 seeds per task, measured): its longest wait between
+# subtask latches is 4.7 s (pick_place) and 6.9 s (open_box), and it finishes by 329 of 330 / 603 of 900 steps.
+# stall_s is 1.5x that wait and the timeout leaves the expert's slowest finish, so the detector does not fire on
+# a demonstrator doing the task (tested) -- earlier values (3 s / 5 s, timeout at 0.5) fired on the expert itself.
 DETECTOR_CONFIGS: dict[str, DetectorConfig] = {
-    "pick_place": DetectorConfig(stall_s=3.0, hold_subtask="grasp_lift"),
-    "open_box": DetectorConfig(stall_s=5.0, hold_subtask="take_out"),
+    "pick_place": DetectorConfig(stall_s=7.0, timeout_fraction=1.0, hold_subtask="grasp_lift"),
+    "open_box": DetectorConfig(stall_s=10.0, timeout_fraction=0.8, hold_subtask="take_out"),
 }
 
 
