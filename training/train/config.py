@@ -108,6 +108,9 @@ _CONFIGS: dict[str, TrainConfig] = {c.name: c for c in (
     # demos and the same steps, compared step for step with cpu-robot-only (a diagnostic beside the ablation's rows)
     TrainConfig(name="cpu-cotrain-g", stage=2, mix={"G": 1.0, "R": 1.0}, steps=12000, warmup_steps=300, peak_lr=3e-4,
                 final_lr=3e-5),
+    # the same with raw task ego added, HT : G : R at 1:1:1 (stage 2's composition without the GeoFormer alignment)
+    TrainConfig(name="cpu-cotrain-htg", stage=2, mix=_STAGE2, steps=12000, warmup_steps=300, peak_lr=3e-4,
+                final_lr=3e-5),
     TrainConfig(name="test-tiny-stage1", stage=1, model="test-tiny", mix={"HB": 1.0}, batch_size=4, steps=4,
                 warmup_steps=1, num_workers=0, save_every=2, log_every=1, augment=False),
     TrainConfig(name="test-tiny-stage2", stage=2, model="test-tiny", mix=_STAGE2, batch_size=6, steps=4,
