@@ -30,12 +30,15 @@ def test_services_evaluator_short_episode_through_real_processes(tmp_path, monke
 
 
 def test_cli_expert_writes_the_report_and_prints_json_last(tmp_path, capsys, one_thread):
-    assert main(["--expert", "--task", "pick_place", "--episodes", "1", "--max-steps", "20", "--objects",
+    assert main(["--expert", "--task", "pick_place", "--episodes", "2", "--max-steps", "20", "--objects",
                  "unseen", "--out", str(tmp_path)]) == 0
-    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert line["evaluator"] == "lockstep" and line["objects"] == "unseen" and line["episodes_n"] == 1
+    out = capsys.readouterr()
+    line = json.loads(out.out.strip().splitlines()[-1])
+    progress = [ln for ln in out.err.splitlines() if ln.startswith("[eval]")]  # one line per finished episode
+    assert [p.split(":")[0] for p in progress] == ["[eval] 1/2 seed 100000", "[eval] 2/2 seed 100001"]
+    assert line["evaluator"] == "lockstep" and line["objects"] == "unseen" and line["episodes_n"] == 2
     report = json.loads((tmp_path / "eval.json").read_text())
-    assert report["seeds"] == [100000] and report["episodes"][0]["steps"] == 20
+    assert report["seeds"] == [100000, 100001] and report["episodes"][0]["steps"] == 20
     md = (tmp_path / "eval.md").read_text()
     assert "| 100000 |" in md and "success rate" in md and "lockstep" in md
 

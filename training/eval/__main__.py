@@ -23,7 +23,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import OBJECT_SETS
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep
 from training.eval.policies import EXPERT
-from training.eval.report import DEFAULT_SEED_BASE, EVALUATORS, eval_seeds, write_report
+from training.eval.report import DEFAULT_SEED_BASE, EVALUATORS, eval_seeds, print_progress, write_report
 from training.eval.services import ServicesOptions, evaluate_services
 
 
@@ -71,11 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         opts = LockstepOptions(cadence=a.cadence, every_k=a.every_k, latency_ticks=a.latency_ticks,
                                max_steps=a.max_steps, image_format=a.image_format)
         report = evaluate_lockstep(EXPERT if a.expert else str(a.checkpoint), a.task, seeds, objects=a.objects,
-                                   options=opts, device=a.device)
+                                   options=opts, device=a.device, progress=print_progress)
     else:
         opts = ServicesOptions(cadence=a.cadence, every_k=a.every_k, max_steps=a.max_steps, device=a.device,
                                torch_threads=a.torch_threads)
-        report = evaluate_services(a.checkpoint, a.task, seeds, objects=a.objects, options=opts)
+        report = evaluate_services(a.checkpoint, a.task, seeds, objects=a.objects, options=opts,
+                                   progress=print_progress)
     report["wall_s"] = round(time.perf_counter() - t0, 3)  # start-up included
     out = a.out or Path("runs/eval") / f"{a.task}-{a.objects}-{a.evaluator}"
     js, md = write_report(report, out)

@@ -39,7 +39,7 @@ from services.robot_sim.settings import RobotSimSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
-from training.eval.report import episode_record, summary
+from training.eval.report import episode_record, run_seeds, summary
 
 _INFER = InferenceSettings.model_fields
 _ROBOT = RobotSimSettings.model_fields
@@ -165,10 +165,11 @@ class LockstepEvaluator:
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
 
-    def run(self, seeds: list[int]) -> dict:
-        """Every seed in order; the report tagged ``"evaluator": "lockstep"``."""
+    def run(self, seeds: list[int], progress=None) -> dict:
+        """Every seed in order; the report tagged ``"evaluator": "lockstep"``. ``progress(k, n, record)`` after each
+        episode."""
         t0 = time.perf_counter()
-        episodes = [self.episode(s) for s in seeds]
+        episodes = run_seeds(self.episode, seeds, progress)
         return summary("lockstep", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
                        policy_id=str(self.policy.metadata.get("policy_id", "")), settings=self.settings(),
                        wall_s=time.perf_counter() - t0)
@@ -184,7 +185,7 @@ class LockstepEvaluator:
 
 
 def evaluate_lockstep(policy: PolicySpec, task: str, seeds: list[int], *, objects: str = "seen",
-                      options: LockstepOptions = LockstepOptions(), device: str = "auto") -> dict:
+                      options: LockstepOptions = LockstepOptions(), device: str = "auto", progress=None) -> dict:
     """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report."""
     with LockstepEvaluator(policy, task, objects=objects, options=options, device=device) as ev:
-        return ev.run(list(seeds))
+        return ev.run(list(seeds), progress)

@@ -12,6 +12,7 @@ seeds below it are the training scenes' and an evaluation there would score memo
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,22 @@ def episode_record(seed: int, status: dict, steps: int, wall_s: float) -> dict[s
     """One episode's result from the task status (``MujocoRobot.task_status`` / the episode request's reply)."""
     return {"seed": int(seed), "score": int(status["score"]), "success": bool(status["success"]), "steps": int(steps),
             "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
+
+
+def run_seeds(episode, seeds, progress=None) -> list[dict]:
+    """``episode(seed)`` for every seed in order; ``progress(k, n, record)`` after each (k counts from 1)."""
+    seeds, records = list(seeds), []
+    for seed in seeds:
+        records.append(episode(seed))
+        if progress is not None:
+            progress(len(records), len(seeds), records[-1])
+    return records
+
+
+def print_progress(k: int, n: int, record: dict) -> None:
+    """One stderr line per finished episode (the command line's progress)."""
+    print(f"[eval] {k}/{n} seed {record['seed']}: score {record['score']}, success {record['success']}, "
+          f"{record['steps']} steps, {record['wall_s']:.1f} s", file=sys.stderr, flush=True)
 
 
 def summary(evaluator: str, episodes: list[dict], *, task: str, objects: str, checkpoint: str | None,

@@ -25,7 +25,7 @@ from services.inference.settings import InferenceSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
-from training.eval.report import episode_record, summary
+from training.eval.report import episode_record, run_seeds, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
 
@@ -151,10 +151,11 @@ class ServicesEvaluator:
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw)}
 
-    def run(self, seeds: list[int]) -> dict:
-        """Every seed in order; the report tagged ``"evaluator": "services"``."""
+    def run(self, seeds: list[int], progress=None) -> dict:
+        """Every seed in order; the report tagged ``"evaluator": "services"``. ``progress(k, n, record)`` after each
+        episode."""
         t0 = time.perf_counter()
-        episodes = [self.episode(s) for s in seeds]
+        episodes = run_seeds(self.episode, seeds, progress)
         return summary("services", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
                        policy_id=self.policy_id, settings=self.settings(),
                        wall_s=time.perf_counter() - t0)
@@ -176,7 +177,7 @@ class ServicesEvaluator:
 
 
 def evaluate_services(checkpoint: str | Path, task: str, seeds: list[int], *, objects: str = "seen",
-                      options: ServicesOptions = ServicesOptions()) -> dict:
+                      options: ServicesOptions = ServicesOptions(), progress=None) -> dict:
     """The services evaluation of ``checkpoint`` on ``task`` over ``seeds``; the report."""
     with ServicesEvaluator(checkpoint, task, objects=objects, options=options) as ev:
-        return ev.run(list(seeds))
+        return ev.run(list(seeds), progress)
