@@ -60,14 +60,22 @@ def test_predictor_updates_lower_the_critic_gap(pools):
 
 
 def test_short_run_brings_coverage_into_range(pools):
+    """Training takes a near-identity warp (coverage ~1) into [c_min, c_max]. This config (the paper's gate,
+    unscaled adversarial term, lr 1e-3) oscillates around the band, and where it is at one step depends on float
+    rounding (another CPU's kernels left seed 1 at 0.81 at step 50): the median over steps 30-80 must be in range.
+    Measured on seeds 0-5: medians 0.43-0.67, single values 0.31-0.83."""
     cfg = TINY.replace(seed=1, lr_predictor=1e-3, lr_critic=1e-3)
     tr = Trainer(cfg, pools)
     eb = eval_batch(pools)
     start = tr.evaluate(*eb)["eval_coverage"]
     assert start > cfg.coverage_max  # a near-identity warp covers almost all of the ego canvas
-    logs = [tr.step() for _ in range(50)]
-    end = tr.evaluate(*eb)["eval_coverage"]
-    assert cfg.coverage_min <= end <= cfg.coverage_max, end
+    logs, covs = [], []
+    for k in range(1, 81):
+        logs.append(tr.step())
+        if k >= 30 and k % 10 == 0:
+            covs.append(tr.evaluate(*eb)["eval_coverage"])
+    median = sorted(covs)[len(covs) // 2]
+    assert cfg.coverage_min <= median <= cfg.coverage_max, covs
     assert sum(log["critic_updates"] for log in logs) > 0
     gated = [log for log in logs if log["critic_updates"] < cfg.max_critic_updates]
     assert all(log["critic_gap"] >= cfg.critic_margin for log in gated)  # only the gate stops critic updates

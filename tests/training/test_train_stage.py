@@ -94,13 +94,19 @@ def test_two_process_gloo_ddp_matches_one_process(stores, tmp_path):
     two = _cli([*common, "--out", str(tmp_path / "two")], nproc=2)
     assert one["step"] == two["step"] == 4
     a, b = _weights(tmp_path / "one" / "policy.safetensors"), _weights(tmp_path / "two" / "policy.safetensors")
-    worst = max(float((a[k].float() - b[k].float()).abs().max()) for k in a)
-    assert worst < 1e-5, worst
+    # float reduction order differs between one process and two (allreduce): compare the weight difference with how
+    # far training moved them, over the whole parameter vector. Per element it is not bounded: Adam normalises a
+    # gradient that is zero in theory (the attention key bias) but float noise in practice into a full-size step
+    # (max |a - b| 1.4e-5 on an AVX2 machine, under 1e-5 on another; ||a - b|| / ||a - init|| 3.5e-4 measured)
+    flat = {name: torch.cat([w[k].float().flatten() for k in sorted(a)]) for name, w in (("one", a), ("two", b))}
+    diff = float((flat["one"] - flat["two"]).norm())
     assert one["loss"] == pytest.approx(two["loss"], rel=1e-5)
     # and training moved the weights (the comparison is not between two untouched inits)
     init = _cli([*common, "--out", str(tmp_path / "zero"), "--until-step", "0", "--threads", "1"])
     z = _weights(Path(init["checkpoint"]))
-    assert max(float((a[k].float() - z[k].float()).abs().max()) for k in a) > 1e-4
+    moved = float((flat["one"] - torch.cat([z[k].float().flatten() for k in sorted(a)])).norm())
+    assert moved > 1e-3, moved
+    assert diff < 1e-3 * moved, (diff, moved)
 
 
 def test_threads_must_be_positive(capsys):
