@@ -35,7 +35,7 @@ def test_paper_configs_match_the_appendix_tables():
     assert (s2.batch_size, s2.steps, s2.warmup_steps, s2.peak_lr) == (128, 50_000, 2800, 3.5e-5)
     assert (s3.batch_size, s3.steps, s3.warmup_steps, s3.peak_lr) == (128, 50_000, 2800, 2.5e-5)
     assert s2.mix == pytest.approx({"HT": 1 / 3, "G": 1 / 3, "R": 1 / 3}) and s3.mix == {"R": 1.0}
-    assert set(train_config_names()) >= {"cpu-stage1", "cpu-stage2", "cpu-stage3", "cpu-robot-only"}
+    assert set(train_config_names()) >= {"cpu-stage1", "cpu-stage2", "cpu-stage3", "cpu-stage3-short", "cpu-robot-only"}
     with pytest.raises(KeyError, match="valid"):
         get_train_config("nope")
     with pytest.raises(ValueError, match="stage"):

@@ -101,6 +101,12 @@ _CONFIGS: dict[str, TrainConfig] = {c.name: c for c in (
     TrainConfig(name="cpu-stage2", stage=2, mix=_STAGE2, steps=6000, warmup_steps=300, peak_lr=2e-4, final_lr=2e-5),
     TrainConfig(name="cpu-stage3", stage=3, mix={"R": 1.0}, steps=4000, warmup_steps=200, peak_lr=1e-4,
                 final_lr=1e-5),
+    # a short, gentle refinement of a policy that has already trained on the same robot demos (R-only or R + DAgger
+    # from the shipped robot-only policy): cpu-stage3's 4000 steps at 1e-4 on top of it over-fit (measured, lock-step
+    # open_box, 20 seeds: R alone fell from 7/20 to 4/20), so a quarter of the steps at 3e-5 (the paper's stage 3 also
+    # takes a lower rate than its stage 2)
+    TrainConfig(name="cpu-stage3-short", stage=3, mix={"R": 1.0}, steps=1000, warmup_steps=100, peak_lr=3e-5,
+                final_lr=3e-6),
     # robot-only from scratch (the ablation's first row): the stage-3 data, a from-scratch schedule
     TrainConfig(name="cpu-robot-only", stage=3, mix={"R": 1.0}, steps=12000, warmup_steps=300, peak_lr=3e-4,
                 final_lr=3e-5),
