@@ -33,6 +33,11 @@ def _weights(path) -> dict:
     return load_file(str(path))
 
 
+def _flat(weights: dict) -> torch.Tensor:
+    """Every tensor of a checkpoint as one float vector, in name order."""
+    return torch.cat([weights[k].float().flatten() for k in sorted(weights)])
+
+
 def test_resume_trains_the_same_steps(stores, tmp_path):
     cfg = get_train_config("test-tiny-stage3")  # augmentation on: its draws must resume too
     data = [stores / "r"]
@@ -98,13 +103,12 @@ def test_two_process_gloo_ddp_matches_one_process(stores, tmp_path):
     # far training moved them, over the whole parameter vector. Per element it is not bounded: Adam normalises a
     # gradient that is zero in theory (the attention key bias) but float noise in practice into a full-size step
     # (max |a - b| 1.4e-5 on an AVX2 machine, under 1e-5 on another; ||a - b|| / ||a - init|| 3.5e-4 measured)
-    flat = {name: torch.cat([w[k].float().flatten() for k in sorted(a)]) for name, w in (("one", a), ("two", b))}
-    diff = float((flat["one"] - flat["two"]).norm())
+    diff = float((_flat(a) - _flat(b)).norm())
     assert one["loss"] == pytest.approx(two["loss"], rel=1e-5)
     # and training moved the weights (the comparison is not between two untouched inits)
     init = _cli([*common, "--out", str(tmp_path / "zero"), "--until-step", "0", "--threads", "1"])
     z = _weights(Path(init["checkpoint"]))
-    moved = float((flat["one"] - torch.cat([z[k].float().flatten() for k in sorted(a)])).norm())
+    moved = float((_flat(a) - _flat(z)).norm())
     assert moved > 1e-3, moved
     assert diff < 1e-3 * moved, (diff, moved)
 
