@@ -161,3 +161,22 @@ def test_cameras_render_at_the_checkpoints_resolution(tmp_path, one_thread):  # 
     assert summary["episodes_run"] == 1
     (index,) = store.episode_indices()  # the untrained policy stalls; the kept (recovered or not) takeover episode
     assert store.load(index).frames("top")[0].shape == (*CAMERA_HW, 3)
+
+
+def test_a_recovery_after_the_lid_is_open_moves_the_right_arm_at_once():
+    """The open_box expert planned from an open lid does not redo the lid sequence (6.5 s in which the right arm
+    waited: in the recoveries those still ticks were the take-out's labels)."""
+    sim = SimConfig(task="open_box", render=False, seed=3)
+    with MujocoRobot(sim) as robot, MujocoRobot(sim) as shadow:
+        robot.reset("open_box", 3)
+        expert = Expert(robot)
+        for _ in range(900):
+            robot.send_joint_target(expert.act())
+            if robot.task_status()["subtasks"]["open_lid"]:
+                break
+        assert robot.task_status()["subtasks"]["open_lid"] and not robot.task_status()["subtasks"]["take_out"]
+        plan = plan_recovery(shadow, capture(robot), 900)
+        assert plan.ok and plan.strategy == "direct", plan.detail
+        right = plan.actions[:, al.RIGHT_ARM]
+        first_move = int(np.argmax(np.abs(np.diff(right, axis=0)).sum(1) > 1e-3))
+        assert 0 < first_move < 45, first_move  # within 1.5 s (it was about 190 ticks)

@@ -1,5 +1,8 @@
 """Expert plan for open_box: the left hand grips the lid's handle and slides the lid open along its rails; then
-the right hand picks the toy out of the box and puts it on the pad."""
+the right hand picks the toy out of the box and puts it on the pad. Planned from a scene whose lid is already open
+(a DAgger recovery after the policy opened it), the left hand only lets go and goes home, so the right starts at
+once: the full lid sequence there kept the right arm still for 6.5 s, and those still ticks became training labels
+for the take-out."""
 
 from __future__ import annotations
 
@@ -39,17 +42,8 @@ def _fixed(pose: pin.SE3):
 
 
 def plan(scene, starts) -> dict:
-    left = [
-        Waypoint(1.3, lambda s: handle_grasp(s, 0.10), HAND_THUMB_IN, "hover_handle", joint_space=True),
-        Waypoint(0.9, lambda s: handle_grasp(s, GRASP_DZ), None, "descend_handle"),
-        Waypoint(0.7, None, HAND_POWER, "grip_handle"),
-        Waypoint(0.2, None, None, "settle"),
-        Waypoint(2.0, _pull, None, "slide_lid"),
-        Waypoint(0.5, None, HAND_THUMB_IN, "release_lid"),
-        Waypoint(0.3, None, HAND_OPEN, "open_hand"),
-        Waypoint(0.7, _shift(dz=0.08), None, "retreat"),
-        Waypoint(1.5, _fixed(starts["left"][0]), None, "home", joint_space=True, home=True),
-    ]
+    lid_done = scene.task.lid_opening(scene.robot.data) > LID_OPEN_M  # nothing left to open: only let go
+    left = _let_go(starts) if lid_done else [*_open_lid(), *_let_go(starts)]
     lid_open = lambda s: (s.task.lid_opening(s.robot.data) > LID_OPEN_M  # noqa: E731
                           and s.label("left") in ("retreat", "home", "done"))
     right = [
@@ -59,3 +53,23 @@ def plan(scene, starts) -> dict:
         Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True, home=True),
     ]
     return {"left": left, "right": right}
+
+
+def _open_lid() -> list[Waypoint]:
+    return [
+        Waypoint(1.3, lambda s: handle_grasp(s, 0.10), HAND_THUMB_IN, "hover_handle", joint_space=True),
+        Waypoint(0.9, lambda s: handle_grasp(s, GRASP_DZ), None, "descend_handle"),
+        Waypoint(0.7, None, HAND_POWER, "grip_handle"),
+        Waypoint(0.2, None, None, "settle"),
+        Waypoint(2.0, _pull, None, "slide_lid"),
+    ]
+
+
+def _let_go(starts) -> list[Waypoint]:
+    """Release the handle (harmless when the hand holds nothing), rise, go home."""
+    return [
+        Waypoint(0.5, None, HAND_THUMB_IN, "release_lid"),
+        Waypoint(0.3, None, HAND_OPEN, "open_hand"),
+        Waypoint(0.7, _shift(dz=0.08), None, "retreat"),
+        Waypoint(1.5, _fixed(starts["left"][0]), None, "home", joint_space=True, home=True),
+    ]
