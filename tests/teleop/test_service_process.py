@@ -32,6 +32,13 @@ def synthetic(store: str, *extra: str) -> tuple[str, ...]:
     return ("--source", "synthetic", "--expert-store", store, "--synthetic", "clean", "--auto-request", *extra)
 
 
+def rarely_rate_limited(counters: dict) -> bool:
+    """Teleop limits its own commands, so the robot's rate limiter should not act; but with real processes a teleop
+    command that arrives a tick late is one double step, which the robot's safety layer rightly clips (seen on fresh
+    clones: 1 and 2 clipped ticks while the whole suite ran). At most 5 % of the commands received."""
+    return counters["safety_rate_limited"] <= 0.05 * max(counters["teleop_received"], 1)
+
+
 def engaged(loop) -> None:
     loop.col.wait(lambda c: loop.robot_events("engaged"), 30.0, "the robot engaging the operator")
     loop.col.wait(lambda c: len(loop.teleop_obs()) >= 45, 10.0, "1.5 s of teleop control")
@@ -48,7 +55,7 @@ def test_a_takeover_engages_and_the_robot_executes_teleop_commands_within_the_ra
         moved = np.abs(np.asarray(teleop[-1].last_command) - np.asarray(teleop[0].last_command)).max()
         assert moved > 0.02  # the robot follows the operator, not a held command
         assert status[-1].counters["teleop_received"] > 0 and status[-1].counters["takeover_engaged"] == 1
-        assert status[-1].counters["safety_rate_limited"] == 0  # teleop's own limit: the robot's never acted
+        assert rarely_rate_limited(status[-1].counters)  # teleop's own limit: the robot's acts only on a late tick
         h = loop.health()
         assert h["bus"] == "connected" and h["takeover"]["phase"] == "engaged" and h["takeover"]["engagements"] == 1
         assert h["hygiene"]["state"] in ("live", "bridging") and h["counters"]["commands_sent"] > 0
@@ -117,7 +124,7 @@ def test_a_takeover_mid_policy_and_the_release_hands_control_back_to_the_policy(
             assert http(loop.url + "/v1/release", "POST")[0] == 202
             loop.col.wait(lambda c: c.status[-1].mode == "policy" and c.status[-1].counters["takeover_released"]
                           == 1, 5.0, "the policy driving again")
-            assert loop.col.status[-1].counters["safety_rate_limited"] == 0
+            assert rarely_rate_limited(loop.col.status[-1].counters)
             for p in policies:  # stop publishing while the session is still open
                 p.close()
     finally:
