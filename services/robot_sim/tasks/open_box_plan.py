@@ -41,11 +41,13 @@ def _fixed(pose: pin.SE3):
     return lambda scene: pose
 
 
+def _lid_is_open(scene) -> bool:
+    return scene.task.lid_opening(scene.robot.data) > LID_OPEN_M
+
+
 def plan(scene, starts) -> dict:
-    lid_done = scene.task.lid_opening(scene.robot.data) > LID_OPEN_M  # nothing left to open: only let go
-    left = _let_go(starts) if lid_done else [*_open_lid(), *_let_go(starts)]
-    lid_open = lambda s: (s.task.lid_opening(s.robot.data) > LID_OPEN_M  # noqa: E731
-                          and s.label("left") in ("retreat", "home", "done"))
+    left = _let_go(starts) if _lid_is_open(scene) else [*_open_lid(), *_let_go(starts)]  # open: only let go
+    lid_open = lambda s: _lid_is_open(s) and s.label("left") in ("retreat", "home", "done")  # noqa: E731
     right = [
         Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
         *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
