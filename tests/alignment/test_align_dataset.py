@@ -166,3 +166,13 @@ def test_fill_reference_over_http_needs_a_robot_image(tmp_path, model, capsys):
     src = make_store(tmp_path / "src", episodes=1)
     assert main([str(src.root), str(tmp_path / "dst"), "--url", "http://127.0.0.1:9", "--fill", "reference"]) == 2
     assert "--url" in capsys.readouterr().err
+
+
+def test_no_progress_writes_plain_lines_not_a_bar(tmp_path, model, capsys):
+    src = make_store(tmp_path / "src")
+    assert main([str(src.root), str(tmp_path / "dst"), "--checkpoint", str(model), "--no-progress"]) == 0
+    out, err = capsys.readouterr()
+    assert "\r" not in err and "frame/s" not in err  # no tqdm bar
+    assert err.strip().splitlines()[-1].startswith("align: ") and "frames/s" in err  # the plain last line
+    assert "->" not in out and json.loads(out.strip().splitlines()[-1])["written"] == len(src.episode_indices())
+    assert EpisodeStore(tmp_path / "dst", create=False).episode_indices() == src.episode_indices()

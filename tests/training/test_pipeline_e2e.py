@@ -87,3 +87,25 @@ def test_ablation_rows_and_table():
         {"row": "R", "success_rate": 0.4, "mean_score": 6.25, "episodes": 10, "evaluator": "lockstep",
          "wall_s": 12.0}]})
     assert "| R | 40 % | 6.25 | 10 | lockstep | 12 |" in md
+
+
+def test_a_run_beside_another_on_the_same_out_keeps_its_steps(data_root, tmp_path):
+    """Two pipeline calls on one ``out`` at once (e.g. ``align`` beside ``stage1``): each writes only the steps it
+    completed into pipeline.json, so neither erases the other's record."""
+    cfg = get_pipeline_config("test")
+    out = tmp_path / "run"
+    record = out / "pipeline.json"
+    calls = []
+
+    def other_run_writes(_msg):  # after this call's first step, "another process" records its own step
+        calls.append(_msg)
+        if len(calls) == 1:
+            r = json.loads(record.read_text())
+            r["steps"]["align"] = {"wall_s": 1.0, "store": "elsewhere"}
+            record.write_text(json.dumps(r))
+
+    run_pipeline(cfg, "open_box", data_root, out, steps=["stage1", "stage3"], device="cpu", progress=False,
+                 log=other_run_writes)
+    steps = json.loads(record.read_text())["steps"]
+    assert set(steps) == {"stage1", "align", "stage3"} and steps["align"]["store"] == "elsewhere"
+    assert not record.with_suffix(".json.tmp").exists()

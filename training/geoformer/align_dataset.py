@@ -146,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what goes where the warped ego frame has no pixel: none (black, eq. (5) as it is) or "
                          "reference (the robot view it was aligned to, composited as in eq. (4); with --url only "
                          "with --robot-image)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar: a plain line every 30 s (for logs)")
     return ap
 
 
@@ -208,12 +209,14 @@ def run(args) -> dict:
     done = done_episodes(dst, identity)
     todo = [ep for ep in src if ep.index not in done]
     t0, frames = time.perf_counter(), 0
-    with Progress(sum(len(ep) for ep in todo), len(todo)) as progress:
+    quiet = getattr(args, "no_progress", False)
+    with Progress(sum(len(ep) for ep in todo), len(todo), every_s=30.0 if quiet else 2.0, bar=not quiet) as progress:
         for ep in todo:
             path = align_episode(ep, dst, warps, identity, args.batch, args.jpeg_quality, progress, fill_view)
             frames += len(ep)
             progress.episode_done()
-            print(f"episode {ep.index} -> {path.name} ({len(ep)} frames)", flush=True)
+            if not quiet:
+                print(f"episode {ep.index} -> {path.name} ({len(ep)} frames)", flush=True)
     lock.close()
     return {"episodes": len(src), "written": len(todo), "skipped": len(done), "partials_discarded": discarded,
             "frames": frames, "seconds": round(time.perf_counter() - t0, 3)} | warps.describe()

@@ -1,5 +1,6 @@
-"""Progress of a dataset alignment run on stderr: a tqdm bar when tqdm is installed, else one plain line at most
-every ``every_s`` seconds (frames done / total, episodes, frames per second) and a last line at the end."""
+"""Progress of a dataset alignment run on stderr: a tqdm bar when tqdm is installed and ``bar`` is on, else one plain
+line at most every ``every_s`` seconds (frames done / total, episodes, frames per second) and a last line at the end
+(``--no-progress``: plain lines every 30 s, for logs)."""
 
 from __future__ import annotations
 
@@ -13,12 +14,13 @@ except ImportError:  # optional: the plain line below does the same job
 
 
 class Progress:
-    def __init__(self, frames: int, episodes: int, every_s: float = 2.0, stream=None):
+    def __init__(self, frames: int, episodes: int, every_s: float = 2.0, stream=None, bar: bool = True):
         self.total, self.episodes, self.every_s = frames, episodes, every_s
         self.stream = stream or sys.stderr
         self.frames = self.episodes_done = 0
         self.t0 = self.last = time.monotonic()
-        self.bar = tqdm(total=frames, unit="frame", file=self.stream, desc="align") if tqdm is not None else None
+        use_bar = bar and tqdm is not None
+        self.bar = tqdm(total=frames, unit="frame", file=self.stream, desc="align") if use_bar else None
 
     def __enter__(self) -> "Progress":
         return self

@@ -17,6 +17,7 @@ Layout (``data_root`` shared between runs, ``out`` per run):
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -61,10 +62,10 @@ def generate_data(cfg: PipelineConfig, task: str, stores: dict[str, Path], progr
     return out
 
 
-def align_ht(stores: dict[str, Path], geoformer: str | None, device: str) -> dict:
+def align_ht(stores: dict[str, Path], geoformer: str | None, device: str, progress: bool = True) -> dict:
     """GeoFormer-align every HT ego frame into ``HT_aligned`` (resumable; the frozen model of ``geoformer``)."""
     argv = [str(stores["HT"]), str(stores["HT_aligned"]), "--device", device,
-            "--checkpoint", str(geoformer or DEFAULT_CHECKPOINT)]
+            "--checkpoint", str(geoformer or DEFAULT_CHECKPOINT)] + ([] if progress else ["--no-progress"])
     code = align_main(argv)
     if code != 0:
         raise RuntimeError(f"align_dataset exited with {code}")
@@ -102,10 +103,18 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
     record = json.loads(record_file.read_text()) if record_file.is_file() else {"task": task, "steps": {}}
     record |= {"config": cfg.name, "task": task, "data_root": str(data_root)}
 
+    mine: dict[str, dict] = {}  # the steps this call completed
+
     def done(step: str, result: dict, t0: float) -> None:
-        # a training stage reports its own wall time over all its resumes (and keeps it when copied or skipped)
-        record["steps"][step] = {"wall_s": round(time.monotonic() - t0, 1), **result}
-        record_file.write_text(json.dumps(record, indent=2, default=str))
+        # a training stage reports its own wall time over all its resumes (and keeps it when copied or skipped);
+        # steps another run of the same ``out`` recorded meanwhile (e.g. align beside stage 1) are kept
+        mine[step] = {"wall_s": round(time.monotonic() - t0, 1), **result}
+        if record_file.is_file():
+            record["steps"] = json.loads(record_file.read_text()).get("steps", {})
+        record["steps"] |= mine
+        tmp = record_file.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(record, indent=2, default=str))
+        os.replace(tmp, record_file)  # a reader (or a run beside this one) never sees half a file
         log(f"pipeline: {step} done in {time.monotonic() - t0:.0f} s")
 
     ckpt = {n: out / n / POLICY for n in ("stage1", "stage2", "stage3")}
@@ -127,7 +136,7 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                                          cfg.geoformer_iterations, device=device)
                 geoformer = result["checkpoint"]
         elif step == "align":
-            result = align_ht(stores, geoformer, device)
+            result = align_ht(stores, geoformer, device, progress)
         elif step in ("stage1", "stage2", "stage3"):
             data = {"stage1": [stores["HB"]], "stage2": [stores[s] for s in stage2_sources],
                     "stage3": [stores["R"]] + ([out / "dagger"] if "dagger" in steps else [])}[step]
