@@ -115,7 +115,8 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
         tmp = record_file.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(record, indent=2, default=str))
         os.replace(tmp, record_file)  # a reader (or a run beside this one) never sees half a file
-        log(f"pipeline: {step} done in {time.monotonic() - t0:.0f} s")
+        state = "done" if result.get("done", True) else f"stopped at step {result.get('step')} (run again to go on)"
+        log(f"pipeline: {step} {state} after {time.monotonic() - t0:.0f} s")
 
     ckpt = {n: out / n / POLICY for n in ("stage1", "stage2", "stage3")}
     for step in (s for s in STEPS if s in steps):
