@@ -209,7 +209,7 @@ def run(args) -> dict:
     done = done_episodes(dst, identity)
     todo = [ep for ep in src if ep.index not in done]
     t0, frames = time.perf_counter(), 0
-    quiet = getattr(args, "no_progress", False)
+    quiet = args.no_progress
     with Progress(sum(len(ep) for ep in todo), len(todo), every_s=30.0 if quiet else 2.0, bar=not quiet) as progress:
         for ep in todo:
             path = align_episode(ep, dst, warps, identity, args.batch, args.jpeg_quality, progress, fill_view)
