@@ -48,6 +48,8 @@ def test_cli_expert_writes_the_report_and_prints_json_last(tmp_path, capsys, one
     (["--checkpoint", "/no/such.safetensors"], "--checkpoint: /no/such.safetensors does not exist"),
     (["--expert", "--episodes", "0"], "--episodes: must be >= 1"),
     (["--expert", "--objects", "novel"], "--objects: invalid choice"),
+    (["--expert", "--torch-threads", "0"], "--torch-threads: must be >= 1, got 0"),
+    (["--expert", "--torch-threads", "two"], "--torch-threads: must be an integer >= 1, got 'two'"),
     (["--expert", "--task", "fly"], "--task: invalid choice"),
     ([], "one of the arguments --checkpoint --expert is required"),
 ])

@@ -8,7 +8,7 @@ from training.pipeline.__main__ import parse
 def test_threads_must_be_positive(capsys):
     with pytest.raises(SystemExit):
         parse(["--threads", "0"])
-    assert "--threads: must be >= 1" in capsys.readouterr().err
+    assert "--threads: must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_defaults_and_threads():

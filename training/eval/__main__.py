@@ -25,6 +25,7 @@ from training.eval.lockstep import LockstepOptions, evaluate_lockstep
 from training.eval.policies import EXPERT
 from training.eval.report import DEFAULT_SEED_BASE, EVALUATORS, eval_seeds, print_progress, write_report
 from training.eval.services import ServicesOptions, evaluate_services
+from training.threads import set_torch_threads, thread_count
 
 
 def parser() -> argparse.ArgumentParser:
@@ -46,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--image-format", default=LockstepOptions.image_format, choices=("jpeg", "png", "raw"),
                     help="lock-step: the bus codec applied to observations")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
-    ap.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (1, as the inference service)")
+    ap.add_argument("--torch-threads", type=thread_count, default=1, help="torch CPU threads (1, as the inference service)")
     return ap
 
 
@@ -59,12 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.checkpoint is not None and not a.checkpoint.is_file():
         ap.error(f"--checkpoint: {a.checkpoint} does not exist")
     for flag, v, low in (("--episodes", a.episodes, 1), ("--seed-base", a.seed_base, 0), ("--every-k", a.every_k, 1),
-                         ("--latency-ticks", a.latency_ticks, 0), ("--torch-threads", a.torch_threads, 1)):
+                         ("--latency-ticks", a.latency_ticks, 0)):
         if v < low:
             ap.error(f"{flag}: must be >= {low}, got {v}")
     if a.max_steps is not None and a.max_steps < 1:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
-    torch.set_num_threads(a.torch_threads)
+    set_torch_threads(a.torch_threads)
     seeds = eval_seeds(a.episodes, a.seed_base)
     t0 = time.perf_counter()
     if a.evaluator == "lockstep":

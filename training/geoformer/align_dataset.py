@@ -50,6 +50,7 @@ from training.device import select_device  # noqa: E402
 from training.geoformer.align_progress import Progress  # noqa: E402
 from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps, view_at  # noqa: E402
 from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest  # noqa: E402
+from training.threads import set_torch_threads, thread_count  # noqa: E402
 
 WRITER_KEYS = ("num_steps", "cameras", "has_dq", "finished_ns", "source", "instruction", "task", "image_format")
 IDENTITY = ("source_store", "camera", "output_camera", "sha256", "fill")  # what a resumed run must share
@@ -138,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--output-camera", help="camera name of the aligned frames (default: --camera, replacing)")
     ap.add_argument("--batch", type=int, default=8, help="frames per forward pass (within one episode)")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (local model)")
-    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    ap.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--robot-image", type=Path, help="one robot view for every frame (default: the model's "
                     "reference view for the episode's task)")
     ap.add_argument("--jpeg-quality", type=int, default=95, help="quality of re-encoded aligned JPEG frames")
@@ -184,8 +185,7 @@ def make_fill_view(args, warps):
 def run(args) -> dict:
     if args.batch < 1:
         raise ValueError(f"--batch must be >= 1, got {args.batch}")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     src = EpisodeStore(args.src, create=False)
     if args.dst.resolve() == args.src.resolve():
         raise ValueError("DST: must differ from SRC")

@@ -31,6 +31,7 @@ from training.geoformer.losses import (adversarial_loss, coverage_loss, critic_l
                                        generator_loss, gradient_penalty, score_margin_gate)
 from training.geoformer.model import GeoFormer
 from training.geoformer.warp import composite, inverse_align, warp_with_mask
+from training.threads import set_torch_threads, thread_count
 
 
 # ----------------------------------------------------------------------------------------------- history
@@ -236,12 +237,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int)
     ap.add_argument("--resume", help="training checkpoint to continue from")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
-    ap.add_argument("--threads", type=int, help="torch intra-op threads (1: bit-reproducible CPU runs)")
+    ap.add_argument("--threads", type=thread_count, help="torch intra-op threads (1: bit-reproducible CPU runs)")
     ap.add_argument("--seed", type=int, help="the trainer's seed (initialisation, sampling; default: the config's)")
     ap.add_argument("--data-seed", type=int, default=0, help="scene seed of --sim / --synthetic pools (held-out: +2)")
     args = ap.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     cfg = get_config(args.config)
     cfg = cfg if args.seed is None else cfg.replace(seed=args.seed)
     ds = args.data_seed

@@ -15,6 +15,7 @@ import sys
 from training.pipeline.ablation import ROWS, run_ablation
 from training.pipeline.config import get_pipeline_config, pipeline_config_names
 from training.pipeline.run import STEPS, run_pipeline
+from training.threads import set_torch_threads, thread_count
 
 
 def parse(argv=None) -> argparse.Namespace:
@@ -29,12 +30,10 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--geoformer", default=None, help="GeoFormer checkpoint (default: the shipped model)")
     p.add_argument("--max-minutes", type=float, default=None, help="run: stop a training stage after this long")
     p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads for training, DAgger and evaluation "
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads for training, DAgger and evaluation "
                    "(default: torch's, one per core; 1 when other jobs share the cores)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
-    if a.threads is not None and a.threads < 1:
-        p.error(f"--threads: must be >= 1, got {a.threads}")
     try:
         a.cfg = get_pipeline_config(a.config)
     except KeyError as e:
@@ -48,10 +47,7 @@ def parse(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     a = parse(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    if a.threads is not None:
-        import torch  # noqa: PLC0415 (parse() stays light)
-
-        torch.set_num_threads(a.threads)
+    set_torch_threads(a.threads)
     try:
         if a.command == "run":
             result = run_pipeline(a.cfg, a.task, a.data_root, a.out, steps=a.steps, geoformer=a.geoformer,

@@ -16,6 +16,7 @@ import sys
 
 from training.train.config import get_train_config, train_config_names
 from training.train.trainer import train_stage
+from training.threads import set_torch_threads, thread_count
 
 
 def parse(argv=None) -> argparse.Namespace:
@@ -30,15 +31,13 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--max-minutes", type=float, default=None, help="stop (saved, resumable) after this long")
     p.add_argument("--until-step", type=int, default=None, help="stop (saved, resumable) at this step")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's, one per core); "
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (default: torch's, one per core); "
                    "1 when other jobs share the cores (measured here: 0.31 s/step against 2.6 with 2 threads "
                    "beside an evaluation)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     if a.config is None and a.stage is None:
         p.error("give --stage or --config")
-    if a.threads is not None and a.threads < 1:
-        p.error(f"--threads: must be >= 1, got {a.threads}")
     try:
         cfg = get_train_config(a.config or f"cpu-stage{a.stage}")
         changes = {k: v for k, v in (("steps", a.steps), ("batch_size", a.batch_size)) if v is not None}
@@ -57,10 +56,7 @@ def parse(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     a = parse(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    if a.threads is not None:
-        import torch  # noqa: PLC0415 (parse() stays light)
-
-        torch.set_num_threads(a.threads)
+    set_torch_threads(a.threads)
     try:
         summary = train_stage(a.cfg, a.data, a.out, init=a.init, device=a.device, max_minutes=a.max_minutes,
                               until_step=a.until_step,
