@@ -12,9 +12,9 @@ def test_counts_below_one_and_words_are_usage_errors(capsys):
     p = argparse.ArgumentParser()
     p.add_argument("--threads", type=thread_count)
     assert p.parse_args(["--threads", "3"]).threads == 3
-    for bad, said in (("0", "must be >= 1, got 0"), ("-2", "must be >= 1, got -2"), ("1.5", "integer >= 1, got '1.5'")):
+    for bad, said in (("0", "must be >= 1, got 0"), ("-2", "must be >= 1, got -2"), ("1.5", "must be an integer >= 1, got '1.5'")):
         with pytest.raises(SystemExit):
-            p.parse_args(["--threads", bad])
+            p.parse_args([f"--threads={bad}"])
         assert f"argument --threads: {said}" in capsys.readouterr().err
 
 
