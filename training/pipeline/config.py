@@ -19,7 +19,7 @@ class PipelineConfig:
     name: str
     stage1: str = "cpu-stage1"  # training.train configs
     stage2: str = "cpu-stage2"
-    stage3: str = "cpu-stage3"
+    stage3: str = "cpu-stage3-short"  # 9/20 against cpu-stage3's 3/20 from the same stage 2 (train config notes)
     episodes: dict[str, int] = field(default_factory=lambda: {"HB": 200, "HT": 100, "G": 100, "R": 48})
     dagger_episodes: int = 8  # policy rollouts the DAgger collector runs (recoveries are kept when they succeed)
     eval_episodes: int = 10

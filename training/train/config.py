@@ -104,7 +104,8 @@ _CONFIGS: dict[str, TrainConfig] = {c.name: c for c in (
     # a short, gentle refinement of a policy that has already trained on the same robot demos (R-only or R + DAgger
     # from the shipped robot-only policy): cpu-stage3's 4000 steps at 1e-4 on top of it over-fit (measured, lock-step
     # open_box, 20 seeds: R alone fell from 7/20 to 4/20), so a quarter of the steps at 3e-5 (the paper's stage 3 also
-    # takes a lower rate than its stage 2)
+    # takes a lower rate than its stage 2). The cpu pipeline's stage 3: on the pipeline's stage-2 policy with R + its
+    # DAgger recoveries it reached 9/20 (mean 7.3) where cpu-stage3 reached 3/20 (4.8), the same 20 seeds
     TrainConfig(name="cpu-stage3-short", stage=3, mix={"R": 1.0}, steps=1000, warmup_steps=100, peak_lr=3e-5,
                 final_lr=3e-6),
     # robot-only from scratch (the ablation's first row): the stage-3 data, a from-scratch schedule
