@@ -17,8 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-import torch
-
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import OBJECT_SETS
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep

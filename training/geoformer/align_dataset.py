@@ -42,7 +42,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 
 from shared.episodes import Episode, EpisodeFormatError, EpisodeStore  # noqa: E402
 from shared.images import EncodedImage, ImageSet, image_header_shape  # noqa: E402
