@@ -12,7 +12,7 @@ import pytest
 from shared.episodes import Episode, EpisodeStore
 from tests.conftest import free_port, spawn, stop, wait_line
 from tests.training.synthetic_store import write_store
-from training.pipeline.ablation import ROWS, markdown, slug
+from training.pipeline.ablation import ROWS, markdown, merge_rows, slug
 from training.pipeline.config import get_pipeline_config
 from training.pipeline.run import data_stores, run_pipeline
 from training.policy import load_checkpoint
@@ -61,6 +61,13 @@ def test_all_stages_then_served_by_the_inference_service(data_root, tmp_path):
     again = run_pipeline(cfg, "open_box", data_root, out, steps=["stage1", "stage2", "stage3"], device="cpu",
                          progress=False, log=lambda _: None)
     assert again["steps"]["stage3"]["step"] == 4
+    # the evaluation is journalled: run again, it reuses its episode instead of rolling it out twice
+    journal = out / "eval" / "episodes.jsonl"
+    assert len(journal.read_text().splitlines()) == 1
+    re_eval = run_pipeline(cfg, "open_box", data_root, out, steps=["eval"], device="cpu", progress=False,
+                           log=lambda _: None)
+    assert re_eval["steps"]["eval"]["mean_score"] == ev["mean_score"]
+    assert len(journal.read_text().splitlines()) == 1
 
     port, ws = free_port(), free_port()
     server = spawn("services.inference", "--no-zenoh", "--port", str(port), "--ws-port", str(ws),
@@ -87,6 +94,10 @@ def test_ablation_rows_and_table():
         {"row": "R", "success_rate": 0.4, "mean_score": 6.25, "episodes": 10, "evaluator": "lockstep",
          "wall_s": 12.0}]})
     assert "| R | 40 % | 6.25 | 10 | lockstep | 12 |" in md
+    # rows of an earlier call stay, in the table's order; a row run again replaces its old entry
+    earlier = [{"row": "+ HT aligned", "success_rate": 0.15}, {"row": "R", "success_rate": 0.3}]
+    merged = merge_rows(earlier, [{"row": "R", "success_rate": 0.35}, {"row": "R + DAgger", "success_rate": 0.4}])
+    assert [(r["row"], r["success_rate"]) for r in merged] == [("R", 0.35), ("R + DAgger", 0.4), ("+ HT aligned", 0.15)]
 
 
 def test_a_run_beside_another_on_the_same_out_keeps_its_steps(data_root, tmp_path):

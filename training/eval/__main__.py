@@ -5,7 +5,9 @@
     python -m training.eval --expert --task open_box --episodes 5 --objects unseen   # the reference row
 
 Writes ``eval.json`` and ``eval.md`` into ``--out`` (default ``runs/eval/<task>-<objects>-<evaluator>``) and prints
-one JSON line last (the aggregate and the paths). Seeds are ``--seed-base`` .. ``--seed-base + episodes - 1``; the
+one JSON line last (the aggregate and the paths). Resumable: each finished episode goes to ``--out``'s
+``episodes.jsonl``, and a rerun with the same checkpoint (by content) and settings reuses the seeds it has, so a
+killed run, or one widened to more seeds, runs only what is missing (``--fresh`` sets the old journal aside). Seeds are ``--seed-base`` .. ``--seed-base + episodes - 1``; the
 default base 100000 keeps them off the data generators' seeds (jobs 0..N-1 on base seed 0).
 """
 
@@ -21,6 +23,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import OBJECT_SETS
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep
 from training.eval.policies import EXPERT
+from training.eval.journal import set_aside
 from training.eval.report import DEFAULT_SEED_BASE, EVALUATORS, eval_seeds, print_progress, write_report
 from training.eval.services import ServicesOptions, evaluate_services
 from training.threads import set_torch_threads, thread_count
@@ -44,6 +47,8 @@ def parser() -> argparse.ArgumentParser:
                     help="lock-step: a chunk arrives this many ticks after its observation's next tick")
     ap.add_argument("--image-format", default=LockstepOptions.image_format, choices=("jpeg", "png", "raw"),
                     help="lock-step: the bus codec applied to observations")
+    ap.add_argument("--fresh", action="store_true",
+                    help="do not reuse the episodes in --out's journal (it is renamed, not deleted)")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--torch-threads", type=thread_count, default=1, help="torch CPU threads (1, as the inference service)")
     return ap
@@ -65,19 +70,21 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
     set_torch_threads(a.torch_threads)
     seeds = eval_seeds(a.episodes, a.seed_base)
+    out = a.out or Path("runs/eval") / f"{a.task}-{a.objects}-{a.evaluator}"
+    if a.fresh:
+        set_aside(out)
     t0 = time.perf_counter()
     if a.evaluator == "lockstep":
         opts = LockstepOptions(cadence=a.cadence, every_k=a.every_k, latency_ticks=a.latency_ticks,
                                max_steps=a.max_steps, image_format=a.image_format)
         report = evaluate_lockstep(EXPERT if a.expert else str(a.checkpoint), a.task, seeds, objects=a.objects,
-                                   options=opts, device=a.device, progress=print_progress)
+                                   options=opts, device=a.device, progress=print_progress, journal_dir=out)
     else:
         opts = ServicesOptions(cadence=a.cadence, every_k=a.every_k, max_steps=a.max_steps, device=a.device,
                                torch_threads=a.torch_threads)
         report = evaluate_services(a.checkpoint, a.task, seeds, objects=a.objects, options=opts,
-                                   progress=print_progress)
-    report["wall_s"] = round(time.perf_counter() - t0, 3)  # start-up included
-    out = a.out or Path("runs/eval") / f"{a.task}-{a.objects}-{a.evaluator}"
+                                   progress=print_progress, journal_dir=out)
+    report["wall_s"] = round(time.perf_counter() - t0, 3)  # start-up included, reused episodes not
     js, md = write_report(report, out)
     print(json.dumps({k: report[k] for k in ("evaluator", "task", "objects", "checkpoint", "policy_id", "episodes_n",
                                              "mean_score", "success_rate", "wall_s")}

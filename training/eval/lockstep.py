@@ -38,6 +38,7 @@ from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.settings import RobotSimSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
+from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
 from training.eval.report import episode_record, run_seeds, summary
 
@@ -165,14 +166,20 @@ class LockstepEvaluator:
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
 
-    def run(self, seeds: list[int], progress=None) -> dict:
+    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "lockstep"``. ``progress(k, n, record)`` after each
-        episode."""
+        episode. With ``journal_dir`` the episodes already in its journal for this checkpoint and these settings
+        are reused and new ones appended (``training.eval.journal``)."""
         t0 = time.perf_counter()
-        episodes = run_seeds(self.episode, seeds, progress)
+        sha, policy_id = checkpoint_sha256(self.checkpoint), str(self.policy.metadata.get("policy_id", ""))
+        journal = None
+        if journal_dir is not None:
+            journal = EvalJournal(journal_dir, eval_key("lockstep", self.task, self.objects, sha, policy_id,
+                                                        self.settings()))
+        episodes = run_seeds(self.episode, seeds, progress, journal)
         return summary("lockstep", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
-                       policy_id=str(self.policy.metadata.get("policy_id", "")), settings=self.settings(),
-                       wall_s=time.perf_counter() - t0)
+                       policy_id=policy_id, settings=self.settings(), wall_s=time.perf_counter() - t0,
+                       checkpoint_sha256=sha)
 
     def close(self) -> None:
         self.robot.close()
@@ -185,7 +192,8 @@ class LockstepEvaluator:
 
 
 def evaluate_lockstep(policy: PolicySpec, task: str, seeds: list[int], *, objects: str = "seen",
-                      options: LockstepOptions = LockstepOptions(), device: str = "auto", progress=None) -> dict:
-    """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report."""
+                      options: LockstepOptions = LockstepOptions(), device: str = "auto", progress=None,
+                      journal_dir: str | Path | None = None) -> dict:
+    """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report (resumable with ``journal_dir``)."""
     with LockstepEvaluator(policy, task, objects=objects, options=options, device=device) as ev:
-        return ev.run(list(seeds), progress)
+        return ev.run(list(seeds), progress, journal_dir)

@@ -1,7 +1,8 @@
 """The evaluation report, shared by both evaluators: one record per episode, the aggregate, ``eval.json`` and
 ``eval.md``.
 
-    {"evaluator": "lockstep" | "services", "task", "objects", "checkpoint", "policy_id", "seeds": [...],
+    {"evaluator": "lockstep" | "services", "task", "objects", "checkpoint", "checkpoint_sha256", "policy_id",
+     "seeds": [...],
      "settings": {...}, "episodes": [{"seed", "score", "success", "steps", "subtasks", "wall_s"}, ...],
      "episodes_n", "mean_score", "success_rate", "wall_s"}
 
@@ -35,11 +36,20 @@ def episode_record(seed: int, status: dict, steps: int, wall_s: float) -> dict[s
             "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
 
 
-def run_seeds(episode, seeds, progress=None) -> list[dict]:
-    """``episode(seed)`` for every seed in order; ``progress(k, n, record)`` after each (k counts from 1)."""
+def run_seeds(episode, seeds, progress=None, journal=None) -> list[dict]:
+    """``episode(seed)`` for every seed in order; ``progress(k, n, record)`` after each (k counts from 1). With a
+    ``training.eval.journal.EvalJournal`` a seed it holds is reused and every new episode is appended to it."""
     seeds, records = list(seeds), []
+    if journal is not None and progress is not None and (journal.episodes or journal.other_key_lines
+                                                         or journal.torn_lines):
+        print(f"[eval] journal {journal.describe()}", file=sys.stderr, flush=True)
     for seed in seeds:
-        records.append(episode(seed))
+        record = journal.get(seed) if journal is not None else None
+        if record is None:
+            record = episode(seed)
+            if journal is not None:
+                journal.add(record)
+        records.append(record)
         if progress is not None:
             progress(len(records), len(seeds), records[-1])
     return records
@@ -52,13 +62,13 @@ def print_progress(k: int, n: int, record: dict) -> None:
 
 
 def summary(evaluator: str, episodes: list[dict], *, task: str, objects: str, checkpoint: str | None,
-            policy_id: str, settings: dict, wall_s: float) -> dict[str, Any]:
+            policy_id: str, settings: dict, wall_s: float, checkpoint_sha256: str | None = None) -> dict[str, Any]:
     """The report of a run (the JSON shape of the module docstring)."""
     if evaluator not in EVALUATORS:
         raise ValueError(f"evaluator: unknown {evaluator!r}; valid: {', '.join(EVALUATORS)}")
     n = len(episodes)
     return {"evaluator": evaluator, "task": task, "objects": objects, "checkpoint": checkpoint,
-            "policy_id": policy_id, "seeds": [e["seed"] for e in episodes], "settings": settings,
+            "checkpoint_sha256": checkpoint_sha256, "policy_id": policy_id, "seeds": [e["seed"] for e in episodes], "settings": settings,
             "episodes": episodes, "episodes_n": n,
             "mean_score": round(sum(e["score"] for e in episodes) / n, 4) if n else 0.0,
             "success_rate": round(sum(e["success"] for e in episodes) / n, 4) if n else 0.0,

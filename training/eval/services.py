@@ -25,6 +25,7 @@ from services.inference.settings import InferenceSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
+from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.report import episode_record, run_seeds, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
@@ -151,14 +152,20 @@ class ServicesEvaluator:
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw)}
 
-    def run(self, seeds: list[int], progress=None) -> dict:
+    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "services"``. ``progress(k, n, record)`` after each
-        episode."""
+        episode; ``journal_dir`` as ``LockstepEvaluator.run`` (a wall-clock loop: a reused episode is the one
+        measured before, not a re-measurement)."""
         t0 = time.perf_counter()
-        episodes = run_seeds(self.episode, seeds, progress)
+        sha = checkpoint_sha256(self.checkpoint)
+        journal = None
+        if journal_dir is not None:
+            journal = EvalJournal(journal_dir, eval_key("services", self.task, self.objects, sha, self.policy_id,
+                                                        self.settings()))
+        episodes = run_seeds(self.episode, seeds, progress, journal)
         return summary("services", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
                        policy_id=self.policy_id, settings=self.settings(),
-                       wall_s=time.perf_counter() - t0)
+                       wall_s=time.perf_counter() - t0, checkpoint_sha256=sha)
 
     def close(self) -> None:
         if self.session is not None:
@@ -177,7 +184,9 @@ class ServicesEvaluator:
 
 
 def evaluate_services(checkpoint: str | Path, task: str, seeds: list[int], *, objects: str = "seen",
-                      options: ServicesOptions = ServicesOptions(), progress=None) -> dict:
-    """The services evaluation of ``checkpoint`` on ``task`` over ``seeds``; the report."""
+                      options: ServicesOptions = ServicesOptions(), progress=None,
+                      journal_dir: str | Path | None = None) -> dict:
+    """The services evaluation of ``checkpoint`` on ``task`` over ``seeds``; the report (resumable with
+    ``journal_dir``)."""
     with ServicesEvaluator(checkpoint, task, objects=objects, options=options) as ev:
-        return ev.run(list(seeds), progress)
+        return ev.run(list(seeds), progress, journal_dir)

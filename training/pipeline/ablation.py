@@ -10,12 +10,15 @@ above, with the same robot demonstrations (one R store), the same stage configs 
     + HB (full)       yes            HT (GeoFormer), G, R       yes      R + recoveries
 
 Rows with the same stage-1 / stage-2 recipe share those runs (copied, not retrained). Writes ``ablation.json`` and
-``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared runs included).
+``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared runs included); rows
+run by earlier calls into the same folder (same task and config) stay in the table, so the rows can be run one at
+a time over several working periods.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -79,10 +82,30 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                       "episodes": ev.get("episodes_n"), "evaluator": ev.get("evaluator"),
                       "wall_s": round(sum(s.get("wall_s", 0.0) for s in result["steps"].values()), 1)})
         log(f"ablation: {row}: success {ev.get('success_rate')} score {ev.get('mean_score')}")
-    report = {"task": task, "config": cfg.name, "rows": table}
-    (out / "ablation.json").write_text(json.dumps(report, indent=2))
+    report = {"task": task, "config": cfg.name, "rows": merge_rows(_earlier_rows(out / "ablation.json", task, cfg.name),
+                                                                   table)}
+    tmp = out / "ablation.json.tmp"
+    tmp.write_text(json.dumps(report, indent=2))
+    os.replace(tmp, out / "ablation.json")
     (out / "ablation.md").write_text(markdown(report))
     return report
+
+
+def _earlier_rows(path: Path, task: str, config: str) -> list[dict]:
+    """The rows an earlier call of the same task and pipeline config wrote into this folder's ablation.json."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return []
+    if not isinstance(old, dict) or old.get("task") != task or old.get("config") != config:
+        return []
+    return [r for r in old.get("rows", []) if isinstance(r, dict) and r.get("row") in ROWS]
+
+
+def merge_rows(earlier: list[dict], now: list[dict]) -> list[dict]:
+    """Rows of this call replace the same rows of earlier calls, the others are kept; in the table's order."""
+    rows = {r["row"]: r for r in earlier} | {r["row"]: r for r in now}
+    return [rows[name] for name in ROWS if name in rows]
 
 
 def markdown(report: dict) -> str:

@@ -22,7 +22,7 @@ class PipelineConfig:
     stage3: str = "cpu-stage3-short"  # 9/20 against cpu-stage3's 3/20 from the same stage 2 (train config notes)
     episodes: dict[str, int] = field(default_factory=lambda: {"HB": 200, "HT": 100, "G": 100, "R": 48})
     dagger_episodes: int = 8  # policy rollouts the DAgger collector runs (recoveries are kept when they succeed)
-    eval_episodes: int = 10
+    eval_episodes: int = 20  # seeds 100000.. (with 10, one episode is 10 points of success rate)
     image_hw: tuple[int, int] = (96, 128)
     generate_workers: int = 1
     max_eval_steps: int | None = None  # None: each task's own limit

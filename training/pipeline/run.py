@@ -10,7 +10,7 @@ Layout (``data_root`` shared between runs, ``out`` per run):
     out/geoformer                     GeoFormer trained on unpaired HT-ego / R frames     training.geoformer.train
     out/stage1, out/stage2, out/stage3  training runs (policy.safetensors, metrics, loss.png)   training.train
     out/dagger                        intervention-tagged recoveries of the stage-2 policy      training.dagger
-    out/eval                          lock-step rollouts of the final policy                    training.eval
+    out/eval                          lock-step rollouts of the final policy (resumable journal) training.eval
     out/pipeline.json                 what each step did and what it cost (wall seconds)
 """
 
@@ -28,7 +28,7 @@ from training.dagger.lockstep import collect_dagger
 from training.data.generate.shards import run_shard
 from training.data.generate.sources import BROAD, GenConfig
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep
-from training.eval.report import eval_seeds, write_report
+from training.eval.report import eval_seeds, print_progress, write_report
 from training.geoformer.aligner import DEFAULT_CHECKPOINT, file_digest
 from training.geoformer.align_dataset import main as align_main
 from training.pipeline.config import PipelineConfig
@@ -160,7 +160,8 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
             if final is None:
                 raise RuntimeError("eval: no trained stage checkpoint in this run")
             report = evaluate_lockstep(str(final), task, eval_seeds(cfg.eval_episodes),
-                                       options=LockstepOptions(max_steps=cfg.max_eval_steps), device=device)
+                                       options=LockstepOptions(max_steps=cfg.max_eval_steps), device=device,
+                                       progress=print_progress, journal_dir=out / "eval")
             write_report(report, out / "eval")
             result = {k: report[k] for k in ("evaluator", "mean_score", "success_rate", "episodes_n", "checkpoint")}
         done(step, result, t0)
