@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -37,7 +38,8 @@ ROWS: dict[str, dict] = {
 
 
 def slug(row: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in row.lower()).strip("_").replace("__", "_")
+    """The row's folder name: lower case, every run of other characters one underscore ("R + DAgger" -> r_dagger)."""
+    return re.sub(r"[^a-z0-9]+", "_", row.lower()).strip("_")
 
 
 def _row_steps(spec: dict) -> list[str]:
@@ -47,16 +49,28 @@ def _row_steps(spec: dict) -> list[str]:
     return steps + (["dagger"] if spec["dagger"] else []) + ["stage3", "eval"]
 
 
-def _share(done: dict[str, Path], spec: dict, run: Path) -> None:
-    """Copy the stage-1 / stage-2 runs of an earlier row with the same recipe (skipped by resume afterwards)."""
-    key = (spec["stage1"], tuple(spec["stage2"]))
-    src = done.get(key)
-    if src is None:
-        done[key] = run
-        return
-    for stage in ("stage1", "stage2"):
-        if (src / stage).is_dir() and not (run / stage).exists():
-            shutil.copytree(src / stage, run / stage)
+def _finished_stages(run: Path) -> set[str]:
+    """The training stages a row's pipeline.json records as run to their last step."""
+    try:
+        steps = json.loads((run / "pipeline.json").read_text()).get("steps", {})
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return set()
+    return {name for name, s in steps.items() if isinstance(s, dict) and s.get("done") is True}
+
+
+def _share(out: Path, row: str, run: Path, log: Callable[[str], None]) -> None:
+    """Copy the finished stage-1 / stage-2 runs of another row of this folder with the same recipe (skipped by
+    resume afterwards); an unfinished one is never copied (the row trains its own)."""
+    spec = ROWS[row]
+    for other, o in ROWS.items():
+        if other == row or (o["stage1"], tuple(o["stage2"])) != (spec["stage1"], tuple(spec["stage2"])):
+            continue
+        src = out / slug(other)
+        finished = _finished_stages(src)
+        for stage in ("stage1", "stage2"):
+            if stage in finished and (src / stage).is_dir() and not (run / stage).exists():
+                shutil.copytree(src / stage, run / stage)
+                log(f"ablation: {row}: {stage} copied from {other} (the same recipe)")
 
 
 def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str | Path, *,
@@ -68,12 +82,11 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
         raise ValueError(f"rows: unknown {bad}; valid: {list(ROWS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    shared: dict[tuple, Path] = {}
     table = []
     for row in rows:
         spec, run = ROWS[row], out / slug(row)
         run.mkdir(parents=True, exist_ok=True)
-        _share(shared, spec, run)
+        _share(out, row, run, log)
         result = run_pipeline(cfg, task, data_root, run, steps=_row_steps(spec), stage2_sources=spec["stage2"],
                               geoformer=geoformer, device=device, progress=progress, log=log)
         ev = result["steps"].get("eval", {})
@@ -81,6 +94,9 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                       "success_rate": ev.get("success_rate"), "mean_score": ev.get("mean_score"),
                       "episodes": ev.get("episodes_n"), "evaluator": ev.get("evaluator"),
                       "wall_s": round(sum(s.get("wall_s", 0.0) for s in result["steps"].values()), 1)})
+        if not result["done"]:  # stopped (SIGTERM, --max-minutes): the next rows would start from half a run
+            log(f"ablation: {row}: stopped at {result.get('stopped_at')}; run the same command again to go on")
+            break
         log(f"ablation: {row}: success {ev.get('success_rate')} score {ev.get('mean_score')}")
     report = {"task": task, "config": cfg.name, "rows": merge_rows(_earlier_rows(out / "ablation.json", task, cfg.name),
                                                                    table)}

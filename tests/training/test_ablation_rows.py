@@ -1,0 +1,65 @@
+"""The ablation runner's bookkeeping: row folder names, sharing only finished stages between rows of one recipe,
+stopping at a row that did not finish, and keeping the rows of earlier calls in the table."""
+
+from __future__ import annotations
+
+import json
+
+from training.pipeline import ablation
+from training.pipeline.ablation import ROWS, _share, run_ablation, slug
+from training.pipeline.config import get_pipeline_config
+
+
+def _row_run(out, row, stage2_done):
+    run = out / slug(row)
+    (run / "stage2").mkdir(parents=True)
+    (run / "stage2" / "policy.safetensors").write_bytes(b"w")
+    (run / "pipeline.json").write_text(json.dumps({"steps": {"stage2": {"step": 10, "done": stage2_done}}}))
+    return run
+
+
+def test_row_folders():
+    assert [slug(r) for r in ROWS] == ["r", "r_dagger", "g", "ht_raw_ego", "ht_aligned", "hb_full"]
+
+
+def test_only_a_finished_stage_is_shared_and_only_within_a_recipe(tmp_path):
+    logs: list[str] = []
+    _row_run(tmp_path / "a", "R", stage2_done=True)
+    target = tmp_path / "a" / "r_dagger"
+    target.mkdir()
+    _share(tmp_path / "a", "R + DAgger", target, logs.append)
+    assert (target / "stage2" / "policy.safetensors").is_file() and "copied from R" in logs[0]
+    other = tmp_path / "a" / "g"
+    other.mkdir()
+    _share(tmp_path / "a", "+ G", other, logs.append)  # another stage-2 recipe: nothing to share
+    assert not (other / "stage2").exists()
+    _row_run(tmp_path / "b", "R", stage2_done=False)  # stopped half way: never copied
+    half = tmp_path / "b" / "r_dagger"
+    half.mkdir()
+    _share(tmp_path / "b", "R + DAgger", half, logs.append)
+    assert not (half / "stage2").exists()
+
+
+def test_a_row_that_stops_ends_the_call_and_earlier_rows_stay_in_the_table(tmp_path, monkeypatch):
+    calls: list[str] = []
+
+    def fake_pipeline(cfg, task, data_root, run, **kw):  # the pipeline itself has its own end-to-end test
+        calls.append(run.name)
+        if run.name == "r_dagger":
+            return {"steps": {"stage2": {"wall_s": 5.0, "done": False}}, "done": False, "stopped_at": "stage2"}
+        return {"steps": {"eval": {"wall_s": 2.0, "success_rate": 0.25, "mean_score": 6.0, "episodes_n": 20,
+                                   "evaluator": "lockstep"}}, "done": True}
+
+    monkeypatch.setattr(ablation, "run_pipeline", fake_pipeline)
+    cfg = get_pipeline_config("test")
+    run_ablation(cfg, "open_box", tmp_path / "data", tmp_path, rows=["+ G"], log=lambda _: None)
+    report = run_ablation(cfg, "open_box", tmp_path / "data", tmp_path, rows=["R", "R + DAgger", "+ HT raw ego"],
+                          log=lambda _: None)
+    assert calls == ["g", "r", "r_dagger"]  # + HT raw ego never started after R + DAgger stopped
+    assert [(r["row"], r["done"]) for r in report["rows"]] == [("R", True), ("R + DAgger", False), ("+ G", True)]
+    md = (tmp_path / "ablation.md").read_text()
+    assert "| + G | 25 % | 6.00 | 20 | lockstep | 2 |" in md and "| R + DAgger | — |" in md
+    assert json.loads((tmp_path / "ablation.json").read_text()) == report
+    other = run_ablation(get_pipeline_config("cpu"), "open_box", tmp_path / "data", tmp_path, rows=["R"],
+                         log=lambda _: None)
+    assert [r["row"] for r in other["rows"]] == ["R"]  # another config's rows are not mixed in
