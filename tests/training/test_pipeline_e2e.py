@@ -64,9 +64,11 @@ def test_all_stages_then_served_by_the_inference_service(data_root, tmp_path):
     # the evaluation is journalled: run again, it reuses its episode instead of rolling it out twice
     journal = out / "eval" / "episodes.jsonl"
     assert len(journal.read_text().splitlines()) == 1
-    re_eval = run_pipeline(cfg, "open_box", data_root, out, steps=["eval"], device="cpu", progress=False,
+    # (and DAgger, every seed collected already, keeps the collection's figures rather than "0 episodes run")
+    re_eval = run_pipeline(cfg, "open_box", data_root, out, steps=["dagger", "eval"], device="cpu", progress=False,
                            log=lambda _: None)
     assert re_eval["steps"]["eval"]["mean_score"] == ev["mean_score"]
+    assert re_eval["steps"]["dagger"] == result["steps"]["dagger"] and result["steps"]["dagger"]["episodes_run"] == 1
     assert len(journal.read_text().splitlines()) == 1
 
     port, ws = free_port(), free_port()

@@ -155,6 +155,9 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
             seeds = range(DAGGER_SEED_BASE, DAGGER_SEED_BASE + cfg.dagger_episodes)
             result = collect_dagger(str(ckpt["stage2"]), task, seeds, store, dcfg)
             result.pop("results", None)
+            earlier = record["steps"].get("dagger")
+            if result["episodes_run"] == 0 and isinstance(earlier, dict) and earlier.get("episodes_run"):
+                result = earlier  # every seed was collected before: keep that collection's figures and wall time
         else:  # eval
             final = next((ckpt[n] for n in ("stage3", "stage2", "stage1") if ckpt[n].is_file()), None)
             if final is None:
