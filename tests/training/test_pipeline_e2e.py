@@ -68,6 +68,7 @@ def test_all_stages_then_served_by_the_inference_service(data_root, tmp_path):
     re_eval = run_pipeline(cfg, "open_box", data_root, out, steps=["dagger", "eval"], device="cpu", progress=False,
                            log=lambda _: None)
     assert re_eval["steps"]["eval"]["mean_score"] == ev["mean_score"]
+    assert re_eval["steps"]["eval"]["wall_s"] == ev["wall_s"] > 0  # the rollouts' cost, not the reuse's
     assert re_eval["steps"]["dagger"] == result["steps"]["dagger"] and result["steps"]["dagger"]["episodes_run"] == 1
     assert len(journal.read_text().splitlines()) == 1
 

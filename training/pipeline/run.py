@@ -167,5 +167,7 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                                        progress=print_progress, journal_dir=out / "eval")
             write_report(report, out / "eval")
             result = {k: report[k] for k in ("evaluator", "mean_score", "success_rate", "episodes_n", "checkpoint")}
+            # what the rollouts cost when they ran (episodes reused from the journal included), not this call's time
+            result["wall_s"] = round(sum(e["wall_s"] for e in report["episodes"]), 1)
         done(step, result, t0)
     return {**record, "done": True}
