@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from training.eval import LockstepEvaluator, LockstepOptions
@@ -69,6 +70,16 @@ def test_a_rerun_reuses_the_journalled_seeds_and_runs_only_the_missing_ones(tmp_
         ev.episode = lambda seed: ran.append(seed) or inner(seed)
         ev.run([100000], journal_dir=tmp_path / "ev")
     assert ran == [100000]  # other settings: nothing reused
+    with LockstepEvaluator(_still_policy(), "open_box", options=OPTS) as ev:
+        with pytest.raises(ValueError, match="journal_dir: only a checkpoint file"):
+            ev.run([100000], journal_dir=tmp_path / "mem")
+
+
+def _still_policy():
+    from shared import action_layout as al
+    from training.eval import BatchPolicy
+    return BatchPolicy(lambda b: np.tile(al.REST, (al.HORIZON, 1)), cameras=("top",), camera_hw=(48, 64),
+                       input_hw=(48, 64))
 
 
 def test_cli_resumes_and_fresh_sets_the_journal_aside(tmp_path, capsys, one_thread):

@@ -6,7 +6,8 @@ evaluated, so a killed evaluation (or one widened from 10 to 20 seeds) runs only
 The key names the checkpoint by content (sha256), not by path, so a moved run folder still matches and a retrained
 checkpoint at the same path does not. Lock-step episodes are independent of the order and company they run in
 (the policy's noise is seeded per observation, the scene per episode seed; tested), so a reused episode is the one
-a fresh run would give. A torn last line (a kill mid-write) is skipped, lines of another key are kept in the file
+a fresh run would give. The key does not name the code version: after a change to the simulator, the runtime or
+the evaluator, evaluate into a new folder or with ``--fresh``. A torn last line (a kill mid-write) is skipped, lines of another key are kept in the file
 but not reused.
 """
 

@@ -106,6 +106,7 @@ class LockstepEvaluator:
         resolved = None if expert else make_policy(policy, device=device, seed=noise_seed)
         cameras, hw = policy_view(resolved) if resolved is not None else ((), (48, 64))
         self.checkpoint = str(policy) if isinstance(policy, (str, Path)) and not expert else None
+        self.expert = expert
         self.cameras = cameras
         self.robot = MujocoRobot(SimConfig(task=task, objects=objects, image_hw=hw, render=bool(cameras),
                                            cameras=cameras or ("top",)))
@@ -174,6 +175,9 @@ class LockstepEvaluator:
         sha, policy_id = checkpoint_sha256(self.checkpoint), str(self.policy.metadata.get("policy_id", ""))
         journal = None
         if journal_dir is not None:
+            if sha is None and not self.expert:
+                raise ValueError("journal_dir: only a checkpoint file (identified by its sha256) or the scripted "
+                                 "expert can be journalled, not an in-memory policy")
             journal = EvalJournal(journal_dir, eval_key("lockstep", self.task, self.objects, sha, policy_id,
                                                         self.settings()))
         episodes = run_seeds(self.episode, seeds, progress, journal)
