@@ -45,7 +45,9 @@ def test_a_row_that_stops_ends_the_call_and_earlier_rows_stay_in_the_table(tmp_p
 
     def fake_pipeline(cfg, task, data_root, run, **kw):  # the pipeline itself has its own end-to-end test
         calls.append(run.name)
-        if run.name == "r_dagger":
+        if run.name == "r_dagger":  # the row before is already in the table on disk (a kill now loses nothing)
+            written = json.loads((tmp_path / "ablation.json").read_text())
+            assert [r["row"] for r in written["rows"]] == ["R", "+ G"]
             return {"steps": {"stage2": {"wall_s": 5.0, "done": False}}, "done": False, "stopped_at": "stage2"}
         return {"steps": {"eval": {"wall_s": 2.0, "success_rate": 0.25, "mean_score": 6.0, "episodes_n": 20,
                                    "evaluator": "lockstep"}}, "done": True}

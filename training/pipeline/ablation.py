@@ -82,7 +82,8 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
         raise ValueError(f"rows: unknown {bad}; valid: {list(ROWS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    table = []
+    table: list[dict] = []
+    report = {"task": task, "config": cfg.name, "rows": []}
     for row in rows:
         spec, run = ROWS[row], out / slug(row)
         run.mkdir(parents=True, exist_ok=True)
@@ -94,12 +95,18 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                       "success_rate": ev.get("success_rate"), "mean_score": ev.get("mean_score"),
                       "episodes": ev.get("episodes_n"), "evaluator": ev.get("evaluator"),
                       "wall_s": round(sum(s.get("wall_s", 0.0) for s in result["steps"].values()), 1)})
+        report = _write(out, task, cfg.name, table)  # after every row: a later kill loses no finished row
         if not result["done"]:  # stopped (SIGTERM, --max-minutes): the next rows would start from half a run
             log(f"ablation: {row}: stopped at {result.get('stopped_at')}; run the same command again to go on")
             break
         log(f"ablation: {row}: success {ev.get('success_rate')} score {ev.get('mean_score')}")
-    report = {"task": task, "config": cfg.name, "rows": merge_rows(_earlier_rows(out / "ablation.json", task, cfg.name),
-                                                                   table)}
+    return report
+
+
+def _write(out: Path, task: str, config: str, table: list[dict]) -> dict:
+    """ablation.json (atomically) and ablation.md: this call's rows over those earlier calls left there."""
+    report = {"task": task, "config": config, "rows": merge_rows(_earlier_rows(out / "ablation.json", task, config),
+                                                                 table)}
     tmp = out / "ablation.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     os.replace(tmp, out / "ablation.json")
