@@ -35,8 +35,11 @@ def synthetic(store: str, *extra: str) -> tuple[str, ...]:
 def rarely_rate_limited(counters: dict) -> bool:
     """Teleop limits its own commands, so the robot's rate limiter should not act; but with real processes a teleop
     command that arrives a tick late is one double step, which the robot's safety layer rightly clips (seen on fresh
-    clones: 1 and 2 clipped ticks while the whole suite ran). At most 5 % of the commands received."""
-    return counters["safety_rate_limited"] <= 0.05 * max(counters["teleop_received"], 1)
+    clones: 1 and 2 clipped ticks while the whole suite ran; more when other jobs load the cores). At most 3 ticks
+    or 10 % of the commands received, whichever is more."""
+    clipped, received = counters["safety_rate_limited"], counters["teleop_received"]
+    assert clipped <= max(3, 0.1 * received), f"rate limiter clipped {clipped} of {received} teleop commands"
+    return True
 
 
 def engaged(loop) -> None:
