@@ -18,7 +18,8 @@ import torch
 from shared.images import image_header_shape
 from training.device import select_device
 from training.geoformer.align_sources import view_at
-from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest
+from training.digest import file_digest
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner
 from training.geoformer.warp import pixel_matrices, support_mask
 
 DEFAULT_MODEL = DEFAULT_CHECKPOINT.stem  # the model that ships: <repo>/models/geoformer-default.safetensors

@@ -13,11 +13,12 @@ but not reused.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
 from typing import Any
+
+from training.digest import file_digest
 
 JOURNAL = "episodes.jsonl"
 _EPISODE_KEYS = {"seed", "score", "success", "steps", "subtasks", "wall_s"}
@@ -27,11 +28,7 @@ def checkpoint_sha256(path: str | Path | None) -> str | None:
     """The sha256 of a checkpoint file (None for the scripted expert or an in-memory policy)."""
     if path is None or not Path(path).is_file():
         return None
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(1 << 20):
-            h.update(block)
-    return h.hexdigest()
+    return file_digest(path)[1]
 
 
 def eval_key(evaluator: str, task: str, objects: str, checkpoint_sha: str | None, policy_id: str,

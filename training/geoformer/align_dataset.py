@@ -48,7 +48,8 @@ from shared.images import EncodedImage, ImageSet, image_header_shape  # noqa: E4
 from training.device import select_device  # noqa: E402
 from training.geoformer.align_progress import Progress  # noqa: E402
 from training.geoformer.align_sources import Frame, LocalWarps, RemoteError, RemoteWarps, view_at  # noqa: E402
-from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner, file_digest  # noqa: E402
+from training.digest import file_digest  # noqa: E402
+from training.geoformer.aligner import DEFAULT_CHECKPOINT, Aligner  # noqa: E402
 from training.threads import set_torch_threads, thread_count  # noqa: E402
 
 WRITER_KEYS = ("num_steps", "cameras", "has_dq", "finished_ns", "source", "instruction", "task", "image_format")

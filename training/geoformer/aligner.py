@@ -7,7 +7,6 @@ resolution. RGB uint8 arrays (H, W, 3) of any size in, RGB uint8 out.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +21,6 @@ from training.geoformer.warp import inverse_align_lean
 
 # the model that ships with the repository (found from this package, not the current directory)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "geoformer-default.safetensors"
-
-
-def file_digest(path: str | Path) -> tuple[int, str]:
-    """(size in bytes, sha256 hex) of a file (a checkpoint's identity), read in 1 MiB blocks."""
-    h, size = hashlib.sha256(), 0
-    with open(path, "rb") as f:
-        while block := f.read(1 << 20):
-            h.update(block)
-            size += len(block)
-    return size, h.hexdigest()
 
 
 class Aligner:

@@ -29,7 +29,8 @@ from training.data.generate.shards import run_shard
 from training.data.generate.sources import BROAD, GenConfig
 from training.eval.lockstep import LockstepOptions, evaluate_lockstep
 from training.eval.report import eval_seeds, print_progress, write_report
-from training.geoformer.aligner import DEFAULT_CHECKPOINT, file_digest
+from training.digest import file_digest
+from training.geoformer.aligner import DEFAULT_CHECKPOINT
 from training.geoformer.align_dataset import main as align_main
 from training.pipeline.config import PipelineConfig
 from training.pipeline.geoformer_step import train_geoformer
