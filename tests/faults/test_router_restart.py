@@ -23,16 +23,21 @@ def test_router_restart_every_service_reconnects(tiny_ckpt):
             chunks = ChunkLog(session)
             try:
                 first = col.wait(lambda c: c.obs[0] if c.obs else None, 30.0, "observations through the new router")
+                # the baseline is the first status through the new router: the last one seen before the kill can
+                # lag the robot's counter by a few chunks accepted just before the outage
+                since = col.wait(lambda c: counter(c, "chunks_accepted") if c.status else None, 30.0,
+                                 "a status through the new router")
                 back = col.wait(lambda c: c.status[-1] if c.status and c.status[-1].mode == "policy"
-                                and counter(c, "chunks_accepted") >= accepted + 3 else None, 60.0,
+                                and counter(c, "chunks_accepted") >= since + 3 else None, 60.0,
                                 "the policy driving through the new router")
-                got = chunks.snapshot()
+                got = col.wait(lambda _c: chunks.snapshot() or None, 30.0, "chunks seen through the new router")
             finally:
                 chunks.close()
             with col.lock:
                 resumed = next(o for o in col.obs if o.mode == "policy")
         assert first.header.seq > last_tick  # the robot ran on through the outage: the same process
-        assert got and all(c.obs_seq > last_tick for c in got)  # answers to observations after the restart
+        assert since >= accepted
+        assert all(c.obs_seq > last_tick for c in got)  # answers to observations after the restart
         assert {n: p.pid for n, p in st.procs.items() if n != "router"} == pids
         assert st.alive() == {"robot_sim": None, "inference": None, "router": None}
         outage = (first.header.seq - last_tick) / 30
