@@ -60,8 +60,34 @@ def test_a_row_that_stops_ends_the_call_and_earlier_rows_stay_in_the_table(tmp_p
     assert calls == ["g", "r", "r_dagger"]  # + HT raw ego never started after R + DAgger stopped
     assert [(r["row"], r["done"]) for r in report["rows"]] == [("R", True), ("R + DAgger", False), ("+ G", True)]
     md = (tmp_path / "ablation.md").read_text()
-    assert "| + G | 25 % | 6.00 | 20 | lockstep | 2 |" in md and "| R + DAgger | — |" in md
+    assert "| + G | 25 % | 11–47 % | 6.00 | 20 | — | — | lockstep | 2 |" in md and "| R + DAgger | — |" in md
     assert json.loads((tmp_path / "ablation.json").read_text()) == report
     other = run_ablation(get_pipeline_config("cpu"), "open_box", tmp_path / "data", tmp_path, rows=["R"],
                          log=lambda _: None)
     assert [r["row"] for r in other["rows"]] == ["R"]  # another config's rows are not mixed in
+
+
+def _eval_json(run, successes):
+    (run / "eval").mkdir(parents=True)
+    episodes = [{"seed": 100000 + i, "success": ok, "score": 10 if ok else 4} for i, ok in enumerate(successes)]
+    (run / "eval" / "eval.json").write_text(json.dumps({"episodes": episodes}))
+
+
+def test_the_table_gives_intervals_and_paired_tests_from_each_rows_episodes(tmp_path, monkeypatch):
+    # R solves seeds 0-2, + G seeds 0, 1 and 3-9: + G alone solved 7, R alone 1 -> McNemar p = 2 * 9 / 256 = 0.0703
+    wins = {"r": [i < 3 for i in range(20)], "g": [i != 2 and i < 10 for i in range(20)]}
+
+    def fake_pipeline(cfg, task, data_root, run, **kw):
+        _eval_json(run, wins[run.name])
+        k = sum(wins[run.name])
+        return {"steps": {"eval": {"wall_s": 1.0, "success_rate": k / 20, "mean_score": 4 + 6 * k / 20,
+                                   "episodes_n": 20, "evaluator": "lockstep"}}, "done": True}
+
+    monkeypatch.setattr(ablation, "run_pipeline", fake_pipeline)
+    report = run_ablation(get_pipeline_config("test"), "open_box", tmp_path / "data", tmp_path, rows=["R", "+ G"],
+                          log=lambda _: None)
+    assert [len(r["outcomes"]) for r in report["rows"]] == [20, 20]
+    md = (tmp_path / "ablation.md").read_text()
+    # Wilson 95 %: 3/20 -> 5.2-36.0 %, 9/20 -> 25.8-65.8 %
+    assert "| R | 15 % | 5–36 % | 4.90 | 20 | — | — |" in md
+    assert "| + G | 45 % | 26–66 % | 6.70 | 20 | 0.07 (7/1) | 0.07 (7/1) |" in md

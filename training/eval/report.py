@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from training.eval.stats import wilson_interval
+
 DEFAULT_SEED_BASE = 100_000
 EVALUATORS = ("lockstep", "services")
 
@@ -86,8 +88,10 @@ def markdown(report: dict) -> str:
              "| seed | score | success | steps | wall s |", "|---:|---:|:---:|---:|---:|"]
     lines += [f"| {e['seed']} | {e['score']} | {'yes' if e['success'] else 'no'} | {e['steps']} | {e['wall_s']:.1f} |"
               for e in r["episodes"]]
+    wins = sum(1 for e in r["episodes"] if e["success"])
+    lo, hi = wilson_interval(wins, len(r["episodes"]))
     lines += ["", f"**mean score {r['mean_score']:.2f} / 10, success rate {r['success_rate']:.0%}** "
-                  f"over {r['episodes_n']} episodes", ""]
+                  f"over {r['episodes_n']} episodes (95 % CI {lo:.0%}-{hi:.0%}, Wilson)", ""]
     return "\n".join(lines)
 
 

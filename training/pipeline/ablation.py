@@ -24,6 +24,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from training.eval.stats import paired, wilson_interval
 from training.pipeline.config import PipelineConfig
 from training.pipeline.run import run_pipeline
 
@@ -103,10 +104,22 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
     return report
 
 
+def _outcomes(row: dict) -> list[dict] | None:
+    """The row's per-seed results from its run's ``eval/eval.json`` (seed, success, score), None if unreadable."""
+    try:
+        episodes = json.loads((Path(row["run"]) / "eval" / "eval.json").read_text())["episodes"]
+        return [{"seed": int(e["seed"]), "success": bool(e["success"]), "score": int(e["score"])} for e in episodes]
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+
+
 def _write(out: Path, task: str, config: str, table: list[dict]) -> dict:
     """ablation.json (atomically) and ablation.md: this call's rows over those earlier calls left there."""
-    report = {"task": task, "config": config, "rows": merge_rows(_earlier_rows(out / "ablation.json", task, config),
-                                                                 table)}
+    rows = merge_rows(_earlier_rows(out / "ablation.json", task, config), table)
+    for r in rows:
+        if r.get("done") and not r.get("outcomes"):
+            r["outcomes"] = _outcomes(r)
+    report = {"task": task, "config": config, "rows": rows}
     tmp = out / "ablation.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     os.replace(tmp, out / "ablation.json")
@@ -131,14 +144,32 @@ def merge_rows(earlier: list[dict], now: list[dict]) -> list[dict]:
     return [rows[name] for name in ROWS if name in rows]
 
 
+def _vs(a: dict | None, b: dict) -> str:
+    """McNemar's exact p of row b against row a on their common seeds ("—" when either has no outcomes)."""
+    if a is None or not a.get("outcomes") or not b.get("outcomes"):
+        return "—"
+    p = paired(a["outcomes"], b["outcomes"])
+    return f"{p['mcnemar_p']:.2f} ({p['b_only']}/{p['a_only']})" if p["seeds_n"] else "—"
+
+
 def markdown(report: dict) -> str:
     lines = [f"# Co-training ablation — {report['task']} (pipeline config `{report['config']}`)", "",
-             "| row | success | mean score (0-10) | episodes | evaluator | compute (wall s) |",
-             "|---|---|---|---|---|---|"]
-    for r in report["rows"]:
+             "| row | success | 95 % CI | mean score (0-10) | episodes | p vs row above | p vs R | evaluator "
+             "| compute (wall s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    rows = report["rows"]
+    base = next((r for r in rows if r["row"] == "R"), None)
+    for i, r in enumerate(rows):
         succ = "—" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} %"
         score = "—" if r["mean_score"] is None else f"{r['mean_score']:.2f}"
-        lines.append(f"| {r['row']} | {succ} | {score} | {r['episodes'] or '—'} | {r['evaluator'] or '—'} | "
-                     f"{r['wall_s']:.0f} |")
-    lines += ["", "Rows share their stage-1/stage-2 runs where the recipe is the same; compute counts them in each row."]
+        ci = "—"
+        if r["success_rate"] is not None and r.get("episodes"):
+            lo, hi = wilson_interval(round(r["success_rate"] * r["episodes"]), r["episodes"])
+            ci = f"{100 * lo:.0f}–{100 * hi:.0f} %"
+        lines.append(f"| {r['row']} | {succ} | {ci} | {score} | {r['episodes'] or '—'} | "
+                     f"{_vs(rows[i - 1] if i else None, r)} | {_vs(base if r is not base else None, r)} | "
+                     f"{r['evaluator'] or '—'} | {r['wall_s']:.0f} |")
+    lines += ["", "Rows share their stage-1/stage-2 runs where the recipe is the same; compute counts them in each row.",
+              "p: McNemar's exact test on the seeds both rows ran (the same scenes), with (seeds only this row "
+              "solved / only the other did); 95 % CI: Wilson interval of the success rate."]
     return "\n".join(lines) + "\n"
