@@ -96,7 +96,7 @@ def test_ablation_rows_and_table():
     md = markdown({"task": "open_box", "config": "test", "rows": [
         {"row": "R", "success_rate": 0.4, "mean_score": 6.25, "episodes": 10, "evaluator": "lockstep",
          "wall_s": 12.0}]})
-    assert "| R | 40 % | 6.25 | 10 | lockstep | 12 |" in md
+    assert "| R | 40 % | 17–69 % | 6.25 | 10 | — | — | lockstep | 12 |" in md  # Wilson 4/10: 16.8-68.7 %
     # rows of an earlier call stay, in the table's order; a row run again replaces its old entry
     earlier = [{"row": "+ HT aligned", "success_rate": 0.15}, {"row": "R", "success_rate": 0.3}]
     merged = merge_rows(earlier, [{"row": "R", "success_rate": 0.35}, {"row": "R + DAgger", "success_rate": 0.4}])

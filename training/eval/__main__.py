@@ -1,7 +1,7 @@
 """``python -m training.eval``: evaluate a policy checkpoint (or the scripted expert) on seeded sim episodes.
 
     python -m training.eval --checkpoint runs/policy/policy.safetensors --task open_box --episodes 20 \\
-        [--seed-base 100000] [--objects seen|unseen] [--evaluator lockstep|services] [--out DIR]
+        [--seed-base 100000] [--objects seen|unseen] [--evaluator lockstep|services] [--out DIR] [--workers N]
     python -m training.eval --expert --task open_box --episodes 5 --objects unseen   # the reference row
 
 Writes ``eval.json`` and ``eval.md`` into ``--out`` (default ``runs/eval/<task>-<objects>-<evaluator>``) and prints
@@ -51,6 +51,8 @@ def parser() -> argparse.ArgumentParser:
                     help="do not reuse the episodes in --out's journal (it is renamed, not deleted)")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--torch-threads", type=thread_count, default=1, help="torch CPU threads (1, as the inference service)")
+    ap.add_argument("--workers", type=thread_count, default=1,
+                    help="lock-step: episodes in this many worker processes at once (one core each; same results)")
     return ap
 
 
@@ -66,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
                          ("--latency-ticks", a.latency_ticks, 0)):
         if v < low:
             ap.error(f"{flag}: must be >= {low}, got {v}")
+    if a.workers > 1 and a.evaluator == "services":
+        ap.error("--workers: the services evaluator runs one robot_sim at a time (lock-step only)")
     if a.max_steps is not None and a.max_steps < 1:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
     set_torch_threads(a.torch_threads)
@@ -78,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         opts = LockstepOptions(cadence=a.cadence, every_k=a.every_k, latency_ticks=a.latency_ticks,
                                max_steps=a.max_steps, image_format=a.image_format)
         report = evaluate_lockstep(EXPERT if a.expert else str(a.checkpoint), a.task, seeds, objects=a.objects,
-                                   options=opts, device=a.device, progress=print_progress, journal_dir=out)
+                                   options=opts, device=a.device, progress=print_progress, journal_dir=out,
+                                   workers=a.workers)
     else:
         opts = ServicesOptions(cadence=a.cadence, every_k=a.every_k, max_steps=a.max_steps, device=a.device,
                                torch_threads=a.torch_threads)

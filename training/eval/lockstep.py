@@ -21,6 +21,7 @@ For a fixed seed list, task, object set and policy the results are identical run
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -41,6 +42,7 @@ from services.robot_sim.tasks.object_sets import check_object_set
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
 from training.eval.report import episode_record, run_seeds, summary
+from training.eval.workers import run_parallel, worker_config
 
 _INFER = InferenceSettings.model_fields
 _ROBOT = RobotSimSettings.model_fields
@@ -107,6 +109,7 @@ class LockstepEvaluator:
         cameras, hw = policy_view(resolved) if resolved is not None else ((), (48, 64))
         self.checkpoint = str(policy) if isinstance(policy, (str, Path)) and not expert else None
         self.expert = expert
+        self._device, self._noise_seed, self._custom_runtime = device, noise_seed, runtime is not None
         self.cameras = cameras
         self.robot = MujocoRobot(SimConfig(task=task, objects=objects, image_hw=hw, render=bool(cameras),
                                            cameras=cameras or ("top",)))
@@ -167,10 +170,16 @@ class LockstepEvaluator:
     def settings(self) -> dict:
         return {**asdict(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
 
-    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None) -> dict:
+    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "lockstep"``. ``progress(k, n, record)`` after each
         episode. With ``journal_dir`` the episodes already in its journal for this checkpoint and these settings
-        are reused and new ones appended (``training.eval.journal``)."""
+        are reused and new ones appended (``training.eval.journal``). ``workers > 1`` runs the episodes in that
+        many worker processes (``training.eval.workers``; the same results, a checkpoint file or the expert)."""
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        if workers > 1 and ((self.checkpoint is None and not self.expert) or self._custom_runtime):
+            raise ValueError("workers: parallel workers load the policy from a checkpoint file (or run the expert) "
+                             "with the service's runtime; this evaluator has an in-memory policy or a custom runtime")
         t0 = time.perf_counter()
         sha, policy_id = checkpoint_sha256(self.checkpoint), str(self.policy.metadata.get("policy_id", ""))
         journal = None
@@ -180,10 +189,35 @@ class LockstepEvaluator:
                                  "expert can be journalled, not an in-memory policy")
             journal = EvalJournal(journal_dir, eval_key("lockstep", self.task, self.objects, sha, policy_id,
                                                         self.settings()))
-        episodes = run_seeds(self.episode, seeds, progress, journal)
+        if workers > 1:
+            episodes = self._run_parallel(list(seeds), progress, journal, workers)
+        else:
+            episodes = run_seeds(self.episode, seeds, progress, journal)
         return summary("lockstep", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
                        policy_id=policy_id, settings=self.settings(), wall_s=time.perf_counter() - t0,
                        checkpoint_sha256=sha)
+
+    def _run_parallel(self, seeds: list[int], progress, journal, workers: int) -> list[dict]:
+        """The seeds the journal lacks over worker processes (journalled as they finish), then all in seed order."""
+        import torch  # noqa: PLC0415 -- the policy has loaded it already
+
+        done: dict[int, dict] = {}
+        reused = [s for s in seeds if journal is not None and journal.get(s) is not None]
+        missing = [s for s in dict.fromkeys(seeds) if s not in set(reused)]
+
+        def on_record(record: dict) -> None:
+            done[record["seed"]] = record
+            if journal is not None:
+                journal.add(record)
+            if progress is not None:
+                progress(len(reused) + len(done), len(seeds), record)
+
+        if journal is not None and progress is not None and reused:
+            print(f"[eval] journal {journal.describe()}", file=sys.stderr, flush=True)
+        config = worker_config(EXPERT if self.expert else self.checkpoint, self.task, self.objects, self.options,
+                               self._device, torch.get_num_threads(), self._noise_seed)
+        run_parallel(config, missing, workers, on_record)
+        return [journal.get(s) if journal is not None and journal.get(s) is not None else done[s] for s in seeds]
 
     def close(self) -> None:
         self.robot.close()
@@ -197,7 +231,8 @@ class LockstepEvaluator:
 
 def evaluate_lockstep(policy: PolicySpec, task: str, seeds: list[int], *, objects: str = "seen",
                       options: LockstepOptions = LockstepOptions(), device: str = "auto", progress=None,
-                      journal_dir: str | Path | None = None) -> dict:
-    """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report (resumable with ``journal_dir``)."""
+                      journal_dir: str | Path | None = None, workers: int = 1) -> dict:
+    """Lock-step evaluation of ``policy`` on ``task`` over ``seeds``; the report (resumable with ``journal_dir``,
+    parallel over ``workers`` processes)."""
     with LockstepEvaluator(policy, task, objects=objects, options=options, device=device) as ev:
-        return ev.run(list(seeds), progress, journal_dir)
+        return ev.run(list(seeds), progress, journal_dir, workers)

@@ -32,6 +32,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads for training, DAgger and evaluation "
                    "(default: torch's, one per core; 1 when other jobs share the cores)")
+    p.add_argument("--eval-workers", type=thread_count, default=1,
+                   help="the eval step's lock-step episodes in this many processes (one core each; same results)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     try:
@@ -51,10 +53,11 @@ def main(argv=None) -> int:
     try:
         if a.command == "run":
             result = run_pipeline(a.cfg, a.task, a.data_root, a.out, steps=a.steps, geoformer=a.geoformer,
-                                  device=a.device, max_minutes=a.max_minutes, progress=not a.no_progress)
+                                  device=a.device, max_minutes=a.max_minutes, progress=not a.no_progress,
+                                  eval_workers=a.eval_workers)
         else:
             result = run_ablation(a.cfg, a.task, a.data_root, a.out, rows=a.rows, geoformer=a.geoformer,
-                                  device=a.device, progress=not a.no_progress)
+                                  device=a.device, progress=not a.no_progress, eval_workers=a.eval_workers)
     except (ValueError, KeyError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -76,7 +76,7 @@ def _share(out: Path, row: str, run: Path, log: Callable[[str], None]) -> None:
 
 def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str | Path, *,
                  rows: Sequence[str] | None = None, geoformer: str | None = None, device: str = "auto",
-                 progress: bool = True, log: Callable[[str], None] = print) -> dict:
+                 progress: bool = True, eval_workers: int = 1, log: Callable[[str], None] = print) -> dict:
     rows = list(ROWS) if rows is None else list(rows)
     bad = [r for r in rows if r not in ROWS]
     if bad:
@@ -90,7 +90,8 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
         run.mkdir(parents=True, exist_ok=True)
         _share(out, row, run, log)
         result = run_pipeline(cfg, task, data_root, run, steps=_row_steps(spec), stage2_sources=spec["stage2"],
-                              geoformer=geoformer, device=device, progress=progress, log=log)
+                              geoformer=geoformer, device=device, progress=progress, eval_workers=eval_workers,
+                              log=log)
         ev = result["steps"].get("eval", {})
         table.append({"row": row, "run": str(run), "done": result["done"],
                       "success_rate": ev.get("success_rate"), "mean_score": ev.get("mean_score"),

@@ -86,7 +86,7 @@ def _stage(name: str, cfg: PipelineConfig, data: Sequence[Path], out: Path, init
 def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str | Path, *,
                  steps: Sequence[str] = STEPS, stage2_sources: Sequence[str] = ("HT_aligned", "G", "R"),
                  geoformer: str | None = None, device: str = "auto",
-                 max_minutes: float | None = None, progress: bool = True,
+                 max_minutes: float | None = None, progress: bool = True, eval_workers: int = 1,
                  log: Callable[[str], None] = print) -> dict:
     """Run the named ``steps`` in order; a training stage that has not finished (``max_minutes``) stops the
     pipeline there with ``"done": false`` (run it again to go on). Stage 2 co-trains on ``stage2_sources`` (of HT,
@@ -165,7 +165,7 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                 raise RuntimeError("eval: no trained stage checkpoint in this run")
             report = evaluate_lockstep(str(final), task, eval_seeds(cfg.eval_episodes),
                                        options=LockstepOptions(max_steps=cfg.max_eval_steps), device=device,
-                                       progress=print_progress, journal_dir=out / "eval")
+                                       progress=print_progress, journal_dir=out / "eval", workers=eval_workers)
             write_report(report, out / "eval")
             result = {k: report[k] for k in ("evaluator", "mean_score", "success_rate", "episodes_n", "checkpoint")}
             # what the rollouts cost when they ran (episodes reused from the journal included), not this call's time
