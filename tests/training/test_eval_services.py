@@ -29,6 +29,22 @@ def test_services_evaluator_short_episode_through_real_processes(tmp_path, monke
     assert report["settings"]["image_hw"] == list(CAMERA_HW)
 
 
+def test_two_stacks_side_by_side_each_drive_episodes_and_the_journal_keeps_them_apart(tmp_path, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    ckpt = tiny_checkpoint(tmp_path / "tiny.safetensors")
+    opts = ServicesOptions(max_steps=30, device="cpu")
+    seen: list[int] = []
+    with ServicesEvaluator(ckpt, "pick_place", options=opts) as ev:
+        report = ev.run([100000, 100001, 100002], progress=lambda k, n, r: seen.append(r["seed"]),
+                        journal_dir=tmp_path / "ev", workers=2)
+        alone = ev.run([100000], journal_dir=tmp_path / "ev")  # one stack: another timing, its own key
+    assert report["seeds"] == [100000, 100001, 100002] and sorted(seen) == report["seeds"]
+    assert all(e["steps"] == 30 for e in report["episodes"]) and report["settings"]["parallel_stacks"] == 2
+    assert "parallel_stacks" not in alone["settings"]
+    lines = [json.loads(ln) for ln in (tmp_path / "ev" / "episodes.jsonl").read_text().splitlines()]
+    assert len(lines) == 4 and sum("parallel_stacks" in ln["key"]["settings"] for ln in lines) == 3
+
+
 def test_cli_expert_writes_the_report_and_prints_json_last(tmp_path, capsys, one_thread):
     assert main(["--expert", "--task", "pick_place", "--episodes", "2", "--max-steps", "20", "--objects",
                  "unseen", "--out", str(tmp_path)]) == 0

@@ -52,7 +52,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     ap.add_argument("--torch-threads", type=thread_count, default=1, help="torch CPU threads (1, as the inference service)")
     ap.add_argument("--workers", type=thread_count, default=1,
-                    help="lock-step: episodes in this many worker processes at once (one core each; same results)")
+                    help="episodes at once: lock-step worker processes (one core each; the same results) or services "
+                         "stacks side by side (each router + robot_sim + inference; they share the machine's time)")
     return ap
 
 
@@ -68,8 +69,6 @@ def main(argv: list[str] | None = None) -> int:
                          ("--latency-ticks", a.latency_ticks, 0)):
         if v < low:
             ap.error(f"{flag}: must be >= {low}, got {v}")
-    if a.workers > 1 and a.evaluator == "services":
-        ap.error("--workers: the services evaluator runs one robot_sim at a time (lock-step only)")
     if a.max_steps is not None and a.max_steps < 1:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
     set_torch_threads(a.torch_threads)
@@ -88,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         opts = ServicesOptions(cadence=a.cadence, every_k=a.every_k, max_steps=a.max_steps, device=a.device,
                                torch_threads=a.torch_threads)
         report = evaluate_services(a.checkpoint, a.task, seeds, objects=a.objects, options=opts,
-                                   progress=print_progress, journal_dir=out)
+                                   progress=print_progress, journal_dir=out, workers=a.workers)
     report["wall_s"] = round(time.perf_counter() - t0, 3)  # start-up included, reused episodes not
     js, md = write_report(report, out)
     print(json.dumps({k: report[k] for k in ("evaluator", "task", "objects", "checkpoint", "policy_id", "episodes_n",

@@ -14,6 +14,7 @@ unlike lock-step the result depends on the machine and is not bit-reproducible.
 from __future__ import annotations
 
 import json
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -149,23 +150,78 @@ class ServicesEvaluator:
         return drive_episode(self.session, self.keys, ROBOT_ID, self.task, seed, max_steps=self.options.max_steps,
                              alive=self.services)
 
-    def settings(self) -> dict:
-        return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw)}
+    def settings(self, stacks: int = 1) -> dict:
+        """The evaluation's settings (the journal key); ``parallel_stacks`` only when several stacks shared the
+        machine -- in a wall-clock loop that changes the timing, so their episodes are kept apart."""
+        extra = {"parallel_stacks": stacks} if stacks > 1 else {}
+        return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw),
+                **extra}
 
-    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None) -> dict:
+    def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "services"``. ``progress(k, n, record)`` after each
         episode; ``journal_dir`` as ``LockstepEvaluator.run`` (a wall-clock loop: a reused episode is the one
-        measured before, not a re-measurement)."""
+        measured before, not a re-measurement). ``workers > 1`` starts that many stacks in all (this one and
+        more, each on its own port) and drives them from threads, one episode per stack at a time."""
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
         t0 = time.perf_counter()
         sha = checkpoint_sha256(self.checkpoint)
         journal = None
         if journal_dir is not None:
             journal = EvalJournal(journal_dir, eval_key("services", self.task, self.objects, sha, self.policy_id,
-                                                        self.settings()))
-        episodes = run_seeds(self.episode, seeds, progress, journal)
+                                                        self.settings(workers)))
+        if workers > 1:
+            episodes = self._run_stacks(list(seeds), progress, journal, workers)
+        else:
+            episodes = run_seeds(self.episode, seeds, progress, journal)
         return summary("services", episodes, task=self.task, objects=self.objects, checkpoint=self.checkpoint,
-                       policy_id=self.policy_id, settings=self.settings(),
+                       policy_id=self.policy_id, settings=self.settings(workers),
                        wall_s=time.perf_counter() - t0, checkpoint_sha256=sha)
+
+    def _run_stacks(self, seeds: list[int], progress, journal, workers: int) -> list[dict]:
+        """The seeds the journal lacks over this stack and ``workers - 1`` more, then all in seed order."""
+        have = {s: journal.get(s) for s in seeds} if journal is not None else {}
+        todo = [s for s in dict.fromkeys(seeds) if have.get(s) is None]
+        done: dict[int, dict] = {}
+        lock, errors = threading.Lock(), []
+        stacks = [self]
+        try:
+            for _ in range(min(workers, len(todo)) - 1):
+                other = ServicesEvaluator(self.checkpoint, self.task, objects=self.objects, options=self.options)
+                stacks.append(other)
+                other.start()
+
+            def drive(ev: "ServicesEvaluator") -> None:
+                while True:
+                    with lock:
+                        if not todo or errors:
+                            return
+                        seed = todo.pop(0)
+                    try:
+                        record = ev.episode(seed)
+                    except BaseException as e:  # noqa: BLE001 -- re-raised in the caller's thread
+                        with lock:
+                            errors.append(e)
+                        return
+                    with lock:
+                        done[seed] = record
+                        if journal is not None:
+                            journal.add(record)
+                        if progress is not None:
+                            progress(sum(v is not None for v in have.values()) + len(done), len(seeds), record)
+
+            threads = [threading.Thread(target=drive, args=(ev,), name=f"eval-stack-{i}", daemon=True)
+                       for i, ev in enumerate(stacks)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+        finally:
+            for other in stacks[1:]:
+                other.close()
+        if errors:
+            raise errors[0]
+        return [have.get(s) or done[s] for s in seeds]
 
     def close(self) -> None:
         if self.session is not None:
@@ -185,8 +241,8 @@ class ServicesEvaluator:
 
 def evaluate_services(checkpoint: str | Path, task: str, seeds: list[int], *, objects: str = "seen",
                       options: ServicesOptions = ServicesOptions(), progress=None,
-                      journal_dir: str | Path | None = None) -> dict:
+                      journal_dir: str | Path | None = None, workers: int = 1) -> dict:
     """The services evaluation of ``checkpoint`` on ``task`` over ``seeds``; the report (resumable with
-    ``journal_dir``)."""
+    ``journal_dir``; ``workers`` stacks side by side)."""
     with ServicesEvaluator(checkpoint, task, objects=objects, options=options) as ev:
-        return ev.run(list(seeds), progress, journal_dir)
+        return ev.run(list(seeds), progress, journal_dir, workers)
