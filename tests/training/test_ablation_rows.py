@@ -65,6 +65,10 @@ def test_a_row_that_stops_ends_the_call_and_earlier_rows_stay_in_the_table(tmp_p
     other = run_ablation(get_pipeline_config("cpu"), "open_box", tmp_path / "data", tmp_path, rows=["R"],
                          log=lambda _: None)
     assert [r["row"] for r in other["rows"]] == ["R"]  # another config's rows are not mixed in
+    seeded = run_ablation(get_pipeline_config("cpu").with_(train_seed=1), "open_box", tmp_path / "data", tmp_path,
+                          rows=["+ G"], log=lambda _: None)
+    assert [r["row"] for r in seeded["rows"]] == ["+ G"] and seeded["train_seed"] == 1  # nor another seed's
+    assert "training seed 1" in (tmp_path / "ablation.md").read_text()
 
 
 def _eval_json(run, successes):

@@ -21,3 +21,19 @@ def test_an_unknown_config_is_named(capsys):
     with pytest.raises(SystemExit):
         parse(["--config", "nope"])
     assert "nope" in capsys.readouterr().err
+
+
+def test_train_seed_reaches_every_stage_config(monkeypatch, tmp_path, capsys):
+    from training.pipeline import run
+
+    a = parse(["--train-seed", "2", "--config", "test"])
+    assert a.cfg.train_seed == 2 and parse([]).cfg.train_seed == 0
+    seen = []
+    monkeypatch.setattr(run, "train_stage", lambda tc, data, out, **kw: seen.append((tc.name, tc.seed)) or {})
+    (tmp_path / "R").mkdir()
+    run._stage("stage2", a.cfg, [tmp_path / "R"], tmp_path, None, "cpu", None, False, mix={"R": 1.0})
+    run._stage("stage3", parse(["--config", "test"]).cfg, [tmp_path / "R"], tmp_path, None, "cpu", None, False)
+    assert seen == [("test-tiny-stage2", 2), ("test-tiny-stage3", 0)]
+    with pytest.raises(SystemExit):
+        parse(["--train-seed", "-1"])
+    assert "train_seed: must be an integer >= 0" in capsys.readouterr().err

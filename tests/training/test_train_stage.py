@@ -171,3 +171,14 @@ def test_resume_drops_log_rows_past_the_saved_state(stores, tmp_path):
     steps = [json.loads(x)["step"] for x in log.read_text().splitlines()]
     assert steps == list(range(1, cfg.steps + 1))
     assert 9.0 not in [json.loads(x)["loss"] for x in log.read_text().splitlines()]
+
+
+def test_seed_flag_sets_the_config_seed(capsys):
+    from training.train.__main__ import parse
+
+    a = parse(["--config", "test-tiny-stage3", "--data", "x", "--out", "y", "--seed", "3"])
+    assert a.cfg.seed == 3 and a.cfg.name == "test-tiny-stage3"
+    assert parse(["--config", "test-tiny-stage3", "--data", "x", "--out", "y"]).cfg.seed == 0
+    with pytest.raises(SystemExit):
+        parse(["--config", "test-tiny-stage3", "--data", "x", "--out", "y", "--seed", "-1"])
+    assert "--seed: must be >= 0" in capsys.readouterr().err

@@ -32,13 +32,17 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--device", default="auto")
     p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads for training, DAgger and evaluation "
                    "(default: torch's, one per core; 1 when other jobs share the cores)")
+    p.add_argument("--train-seed", type=int, default=0,
+                   help="seed of every training stage (default 0; another seed into another --out repeats a row)")
     p.add_argument("--eval-workers", type=thread_count, default=1,
                    help="the eval step's lock-step episodes in this many processes (one core each; same results)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     try:
         a.cfg = get_pipeline_config(a.config)
-    except KeyError as e:
+        if a.train_seed:
+            a.cfg = a.cfg.with_(train_seed=a.train_seed)
+    except (KeyError, ValueError) as e:
         p.error(str(e).strip("'\""))
     a.steps = [s for s in a.steps.split(",") if s]
     a.rows = None if a.rows is None else [r.strip() for r in a.rows.split(",") if r.strip()]

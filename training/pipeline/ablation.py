@@ -97,7 +97,7 @@ def run_ablation(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
                       "success_rate": ev.get("success_rate"), "mean_score": ev.get("mean_score"),
                       "episodes": ev.get("episodes_n"), "evaluator": ev.get("evaluator"),
                       "wall_s": round(sum(s.get("wall_s", 0.0) for s in result["steps"].values()), 1)})
-        report = _write(out, task, cfg.name, table)  # after every row: a later kill loses no finished row
+        report = _write(out, task, cfg.name, table, cfg.train_seed)  # after every row: a kill loses no row
         if not result["done"]:  # stopped (SIGTERM, --max-minutes): the next rows would start from half a run
             log(f"ablation: {row}: stopped at {result.get('stopped_at')}; run the same command again to go on")
             break
@@ -114,13 +114,13 @@ def _outcomes(row: dict) -> list[dict] | None:
         return None
 
 
-def _write(out: Path, task: str, config: str, table: list[dict]) -> dict:
+def _write(out: Path, task: str, config: str, table: list[dict], train_seed: int = 0) -> dict:
     """ablation.json (atomically) and ablation.md: this call's rows over those earlier calls left there."""
-    rows = merge_rows(_earlier_rows(out / "ablation.json", task, config), table)
+    rows = merge_rows(_earlier_rows(out / "ablation.json", task, config, train_seed), table)
     for r in rows:
         if r.get("done") and not r.get("outcomes"):
             r["outcomes"] = _outcomes(r)
-    report = {"task": task, "config": config, "rows": rows}
+    report = {"task": task, "config": config, "train_seed": train_seed, "rows": rows}
     tmp = out / "ablation.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     os.replace(tmp, out / "ablation.json")
@@ -128,13 +128,15 @@ def _write(out: Path, task: str, config: str, table: list[dict]) -> dict:
     return report
 
 
-def _earlier_rows(path: Path, task: str, config: str) -> list[dict]:
-    """The rows an earlier call of the same task and pipeline config wrote into this folder's ablation.json."""
+def _earlier_rows(path: Path, task: str, config: str, train_seed: int = 0) -> list[dict]:
+    """The rows an earlier call of the same task, pipeline config and training seed wrote into this folder's
+    ablation.json."""
     try:
         old = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return []
-    if not isinstance(old, dict) or old.get("task") != task or old.get("config") != config:
+    if (not isinstance(old, dict) or old.get("task") != task or old.get("config") != config
+            or old.get("train_seed", 0) != train_seed):
         return []
     return [r for r in old.get("rows", []) if isinstance(r, dict) and r.get("row") in ROWS]
 
@@ -154,7 +156,8 @@ def _vs(a: dict | None, b: dict) -> str:
 
 
 def markdown(report: dict) -> str:
-    lines = [f"# Co-training ablation — {report['task']} (pipeline config `{report['config']}`)", "",
+    seed = f", training seed {report['train_seed']}" if report.get("train_seed") else ""
+    lines = [f"# Co-training ablation — {report['task']} (pipeline config `{report['config']}`{seed})", "",
              "| row | success | 95 % CI | mean score (0-10) | episodes | p vs row above | p vs R | evaluator "
              "| compute (wall s) |",
              "|---|---|---|---|---|---|---|---|---|"]

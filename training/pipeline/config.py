@@ -30,6 +30,7 @@ class PipelineConfig:
     # training.geoformer.config trains one on this task's unpaired HT-ego / R frames first (the "geoformer" step)
     geoformer_config: str | None = None
     geoformer_iterations: int = 300
+    train_seed: int = 0  # every training stage's seed (a second seed of a row measures how much training moves it)
 
     def __post_init__(self):
         for name in ("stage1", "stage2", "stage3"):
@@ -41,6 +42,8 @@ class PipelineConfig:
             raise ValueError(f"episodes: need HB, HT, G, R counts >= 0, got {self.episodes}")
         if self.dagger_episodes < 0 or self.eval_episodes < 0:
             raise ValueError("dagger_episodes and eval_episodes must be >= 0")
+        if isinstance(self.train_seed, bool) or not isinstance(self.train_seed, int) or self.train_seed < 0:
+            raise ValueError(f"train_seed: must be an integer >= 0, got {self.train_seed!r}")
         object.__setattr__(self, "image_hw", tuple(self.image_hw))
 
     def with_(self, **changes) -> "PipelineConfig":

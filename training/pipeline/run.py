@@ -78,6 +78,8 @@ def _stage(name: str, cfg: PipelineConfig, data: Sequence[Path], out: Path, init
     tc = get_train_config(getattr(cfg, name))
     if mix is not None:
         tc = tc.with_(mix=mix)
+    if cfg.train_seed:
+        tc = tc.with_(seed=cfg.train_seed)
     have = [p for p in data if p.is_dir()]
     return train_stage(tc, have, out / name, init=str(init) if init else None, device=device,
                        max_minutes=max_minutes, progress=progress)
@@ -102,7 +104,7 @@ def run_pipeline(cfg: PipelineConfig, task: str, data_root: str | Path, out: str
     out.mkdir(parents=True, exist_ok=True)
     record_file = out / "pipeline.json"
     record = json.loads(record_file.read_text()) if record_file.is_file() else {"task": task, "steps": {}}
-    record |= {"config": cfg.name, "task": task, "data_root": str(data_root)}
+    record |= {"config": cfg.name, "task": task, "data_root": str(data_root), "train_seed": cfg.train_seed}
 
     mine: dict[str, dict] = {}  # the steps this call completed
 
