@@ -52,3 +52,49 @@ def test_a_worker_that_cannot_start_is_reported(tmp_path):
     cfg = worker_config(str(tmp_path / "missing.safetensors"), "open_box", "seen", LockstepOptions(), "cpu", 1)
     with pytest.raises(RuntimeError, match="failed to start"):
         run_parallel(cfg, [100000], 2, lambda r: None)
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    """kill -9 of the evaluating process mid-episode: its workers do not live on (each would hold a core for the
+    rest of its episode, ~30 s here)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    ckpt = tiny_checkpoint(tmp_path / "tiny.safetensors")
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import torch\n"
+        "from training.eval import evaluate_lockstep\n"
+        "torch.set_num_threads(1)\n"
+        f"evaluate_lockstep({str(ckpt)!r}, 'open_box', [100000, 100001, 100002, 100003], device='cpu', workers=2)\n")
+    parent = subprocess.Popen([sys.executable, str(script)], cwd=os.getcwd())
+
+    def running(pid):  # not a zombie
+        try:
+            return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    try:
+        deadline, kids = time.monotonic() + 60, []
+        while time.monotonic() < deadline and len(kids) < 2:  # both workers started
+            time.sleep(0.2)
+            out = subprocess.run(["pgrep", "-P", str(parent.pid)], capture_output=True, text=True).stdout
+            kids = [int(p) for p in out.split()]
+        assert len(kids) == 2, kids
+        time.sleep(3.0)  # the workers are mid-episode (900 steps of an untrained policy)
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 4.0
+        while time.monotonic() < deadline and any(running(k) for k in kids):
+            time.sleep(0.1)
+        alive = [k for k in kids if running(k)]
+        for k in alive:
+            os.kill(k, signal.SIGKILL)
+        assert alive == [], f"workers {alive} outlived their parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()

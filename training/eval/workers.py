@@ -11,8 +11,8 @@ workers' stdin / stdout -- nothing is pickled:
     parent -> worker   {"seed": S}                  (one at a time; the next once its result is back)
     worker -> parent   {"seed": S, "record": {...}} or {"seed": S, "error": "..."}
 
-A worker whose parent dies sees its stdin close and exits; the parent kills its workers when it stops, also on an
-error (which names the seed and the worker's message).
+A worker whose parent dies exits within half a second, mid-episode too (it watches its parent); the parent kills its
+workers when it stops, also on an error (which names the seed and the worker's message).
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ import os
 import selectors
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 
@@ -102,8 +104,23 @@ def worker_config(policy: str, task: str, objects: str, options, device: str, th
             "threads": threads, "noise_seed": int(noise_seed)}
 
 
+def _exit_with_parent(interval_s: float = 0.5) -> None:
+    """A daemon thread that ends this worker when its parent is gone (killed mid-episode, the worker would
+    otherwise finish the episode first)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval_s)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def main() -> int:
     """The worker: protocol on the real stdout; everything else anything prints goes to stderr."""
+    _exit_with_parent()
     out = os.fdopen(os.dup(sys.stdout.fileno()), "w", buffering=1)
     sys.stdout = sys.stderr
     os.dup2(sys.stderr.fileno(), 1)  # C-level prints (renderers, oneDNN) must not reach the protocol
