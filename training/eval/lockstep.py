@@ -21,7 +21,6 @@ For a fixed seed list, task, object set and policy the results are identical run
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -41,7 +40,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
-from training.eval.report import episode_record, run_seeds, summary
+from training.eval.report import episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.eval.workers import run_parallel, worker_config
 
 _INFER = InferenceSettings.model_fields
@@ -201,23 +200,10 @@ class LockstepEvaluator:
         """The seeds the journal lacks over worker processes (journalled as they finish), then all in seed order."""
         import torch  # noqa: PLC0415 -- the policy has loaded it already
 
-        done: dict[int, dict] = {}
-        reused = [s for s in seeds if journal is not None and journal.get(s) is not None]
-        missing = [s for s in dict.fromkeys(seeds) if s not in set(reused)]
-
-        def on_record(record: dict) -> None:
-            done[record["seed"]] = record
-            if journal is not None:
-                journal.add(record)
-            if progress is not None:
-                progress(len(reused) + len(done), len(seeds), record)
-
-        if journal is not None and progress is not None and reused:
-            print(f"[eval] journal {journal.describe()}", file=sys.stderr, flush=True)
         config = worker_config(EXPERT if self.expert else self.checkpoint, self.task, self.objects, self.options,
                                self._device, torch.get_num_threads(), self._noise_seed)
-        run_parallel(config, missing, workers, on_record)
-        return [journal.get(s) if journal is not None and journal.get(s) is not None else done[s] for s in seeds]
+        return run_seeds_out_of_order(seeds, progress, journal,
+                                      lambda todo, on_record: run_parallel(config, todo, workers, on_record))
 
     def close(self) -> None:
         self.robot.close()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,29 @@ def run_seeds(episode, seeds, progress=None, journal=None) -> list[dict]:
         if progress is not None:
             progress(len(records), len(seeds), records[-1])
     return records
+
+
+def run_seeds_out_of_order(seeds, progress, journal, run_missing) -> list[dict]:
+    """``run_seeds`` for executors that finish seeds in any order (worker processes, parallel stacks): the seeds
+    ``journal`` holds are reused; ``run_missing(todo, on_record)`` runs the others and calls ``on_record(record)`` as
+    each finishes (from any thread), which journals and reports it at once. Returns every record in seed order."""
+    seeds = list(seeds)
+    have = {s: journal.get(s) for s in seeds} if journal is not None else {}
+    todo = [s for s in dict.fromkeys(seeds) if have.get(s) is None]
+    reused, done, lock = len(seeds) - sum(1 for s in seeds if have.get(s) is None), {}, threading.Lock()
+    if journal is not None and progress is not None and reused:
+        print(f"[eval] journal {journal.describe()}", file=sys.stderr, flush=True)
+
+    def on_record(record: dict) -> None:
+        with lock:
+            done[record["seed"]] = record
+            if journal is not None:
+                journal.add(record)
+            if progress is not None:
+                progress(reused + len(done), len(seeds), record)
+
+    run_missing(todo, on_record)
+    return [have.get(s) or done[s] for s in seeds]
 
 
 def print_progress(k: int, n: int, record: dict) -> None:

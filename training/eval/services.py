@@ -27,7 +27,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
-from training.eval.report import episode_record, run_seeds, summary
+from training.eval.report import episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
 
@@ -179,12 +179,14 @@ class ServicesEvaluator:
                        wall_s=time.perf_counter() - t0, checkpoint_sha256=sha)
 
     def _run_stacks(self, seeds: list[int], progress, journal, workers: int) -> list[dict]:
-        """The seeds the journal lacks over this stack and ``workers - 1`` more, then all in seed order."""
-        have = {s: journal.get(s) for s in seeds} if journal is not None else {}
-        todo = [s for s in dict.fromkeys(seeds) if have.get(s) is None]
-        done: dict[int, dict] = {}
-        lock, errors = threading.Lock(), []
-        stacks = [self]
+        """The seeds the journal lacks over this stack and up to ``workers - 1`` more, then all in seed order."""
+        return run_seeds_out_of_order(seeds, progress, journal,
+                                      lambda todo, on_record: self._drive_stacks(todo, on_record, workers))
+
+    def _drive_stacks(self, todo: list[int], on_record, workers: int) -> None:
+        """Start the extra stacks, drive every stack from its own thread (one episode at a time) until ``todo`` is
+        empty; the first error stops the others and is raised here."""
+        todo, lock, errors, stacks = list(todo), threading.Lock(), [], [self]
         try:
             for _ in range(min(workers, len(todo)) - 1):
                 other = ServicesEvaluator(self.checkpoint, self.task, objects=self.objects, options=self.options)
@@ -198,17 +200,11 @@ class ServicesEvaluator:
                             return
                         seed = todo.pop(0)
                     try:
-                        record = ev.episode(seed)
+                        on_record(ev.episode(seed))
                     except BaseException as e:  # noqa: BLE001 -- re-raised in the caller's thread
                         with lock:
                             errors.append(e)
                         return
-                    with lock:
-                        done[seed] = record
-                        if journal is not None:
-                            journal.add(record)
-                        if progress is not None:
-                            progress(sum(v is not None for v in have.values()) + len(done), len(seeds), record)
 
             threads = [threading.Thread(target=drive, args=(ev,), name=f"eval-stack-{i}", daemon=True)
                        for i, ev in enumerate(stacks)]
@@ -221,7 +217,6 @@ class ServicesEvaluator:
                 other.close()
         if errors:
             raise errors[0]
-        return [have.get(s) or done[s] for s in seeds]
 
     def close(self) -> None:
         if self.session is not None:
