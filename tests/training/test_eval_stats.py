@@ -67,6 +67,8 @@ def test_compare_command_prints_the_test_and_a_json_line(tmp_path, capsys):
     out = capsys.readouterr().out.strip().splitlines()
     r = json.loads(out[-1])
     assert (r["a_only"], r["b_only"], r["mcnemar_p"]) == (0, 5, 0.0625)
+    # 2/10 vs 7/10 unpaired: Fisher's exact p = 0.0698 (hypergeometric, 9 successes in 20)
+    assert r["fisher_p_all_episodes"] == pytest.approx(0.0698, abs=1e-4)
     assert r["settings_differ"] == {"cadence": ["asap", "every_k"]} and "McNemar exact p = 0.062" in out[-2]
     other = _report(tmp_path / "c", "pick_place", [True] * 10, {"cadence": "asap"})
     assert compare.main([str(a), str(other)]) == 2

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from training.eval.merge import load_report
-from training.eval.stats import paired, wilson_interval
+from training.eval.stats import fisher_exact, paired, wilson_interval
 
 _SAME = ("task", "objects")
 
@@ -32,6 +32,9 @@ def compare_reports(a: dict, b: dict) -> dict:
     for side in ("a", "b"):
         lo, hi = wilson_interval(result[f"{side}_successes"], n)
         result[f"{side}_ci95"] = [round(lo, 4), round(hi, 4)]
+    # unpaired, on every episode of each (what one would read if the seeds were not the same scenes)
+    wins = [sum(1 for e in r["episodes"] if e["success"]) for r in (a, b)]
+    result["fisher_p_all_episodes"] = round(fisher_exact(wins[0], len(a["episodes"]), wins[1], len(b["episodes"])), 4)
     return {"task": a["task"], "objects": a["objects"], "a": a["_path"], "b": b["_path"],
             "a_evaluator": a["evaluator"], "b_evaluator": b["evaluator"],
             "settings_differ": {k: [a["settings"].get(k), b["settings"].get(k)]
@@ -50,7 +53,7 @@ def text(r: dict) -> str:
         lines.append("  settings differ: " + ", ".join(f"{k} {v[0]!r} -> {v[1]!r}"
                                                        for k, v in r["settings_differ"].items()))
     lines.append(f"  only A solved {r['a_only']} seeds, only B {r['b_only']}: McNemar exact p = {r['mcnemar_p']:.3f}; "
-                 f"mean score B - A = {r['score_diff_b_minus_a']:+.2f}")
+                 f"mean score B - A = {r['score_diff_b_minus_a']:+.2f}; unpaired Fisher p = {r['fisher_p_all_episodes']:.3f}")
     return "\n".join(lines)
 
 
