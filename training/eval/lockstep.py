@@ -40,7 +40,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
-from training.eval.report import episode_record, run_seeds, run_seeds_out_of_order, summary
+from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.eval.workers import run_parallel, worker_config
 
 _INFER = InferenceSettings.model_fields
@@ -174,8 +174,7 @@ class LockstepEvaluator:
         episode. With ``journal_dir`` the episodes already in its journal for this checkpoint and these settings
         are reused and new ones appended (``training.eval.journal``). ``workers > 1`` runs the episodes in that
         many worker processes (``training.eval.workers``; the same results, a checkpoint file or the expert)."""
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        check_workers(workers)
         if workers > 1 and ((self.checkpoint is None and not self.expert) or self._custom_runtime):
             raise ValueError("workers: parallel workers load the policy from a checkpoint file (or run the expert) "
                              "with the service's runtime; this evaluator has an in-memory policy or a custom runtime")

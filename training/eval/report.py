@@ -58,6 +58,12 @@ def run_seeds(episode, seeds, progress=None, journal=None) -> list[dict]:
     return records
 
 
+def check_workers(workers: int) -> None:
+    """Both evaluators' ``workers`` (processes or stacks at once): an integer >= 1, else ValueError naming it."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+
+
 def run_seeds_out_of_order(seeds, progress, journal, run_missing) -> list[dict]:
     """``run_seeds`` for executors that finish seeds in any order (worker processes, parallel stacks): the seeds
     ``journal`` holds are reused; ``run_missing(todo, on_record)`` runs the others and calls ``on_record(record)`` as

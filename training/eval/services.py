@@ -27,7 +27,7 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
-from training.eval.report import episode_record, run_seeds, run_seeds_out_of_order, summary
+from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
 
@@ -162,8 +162,7 @@ class ServicesEvaluator:
         episode; ``journal_dir`` as ``LockstepEvaluator.run`` (a wall-clock loop: a reused episode is the one
         measured before, not a re-measurement). ``workers > 1`` starts that many stacks in all (this one and
         more, each on its own port) and drives them from threads, one episode per stack at a time."""
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        check_workers(workers)
         t0 = time.perf_counter()
         sha = checkpoint_sha256(self.checkpoint)
         journal = None
