@@ -160,7 +160,8 @@ class MujocoRobot(EpisodicRobot):
     # ---- task
     def task_status(self) -> dict:
         with self._lock:
-            return {**self.progress.status(), "step": self._step, "seed": self._seed}
+            return {**self.progress.status(), "step": self._step, "seed": self._seed,
+                    "diagnostics": self.task.diagnostics(self.model, self.data)}
 
     @property
     def instruction(self) -> str:

@@ -8,7 +8,10 @@ the wrist singularity (joint 5 ~ 0), where a small turn of the hand needs joints
 radian: the IK chases that solution at the rate limit (same branch: the palm stays on its line) instead of holding.
 Measured 2026-12-16 (realistic operator, full speed, one run each): 8/10 with the IK change alone (seeds 7 and 9
 missed the place), 10/10 once no preview was sent while a request awaited its answer; before the IK change
-6-7/10 at full speed and 9/10 at 0.75 of it. About two minutes; ``EW2D_TELEOP_PICK_PLACE=0`` skips it."""
+6-7/10 at full speed and 9/10 at 0.75 of it. 2026-12-24: CI saw 7/10 (seeds 1, 7, 8: block lifted, not placed), local
+runs 9/10 and 10/10 with late successes that came only after the release: the replayed episodes were cut at the
+success instant, ending with the fingers just leaving the block. Replaying the whole plan (release and retreat):
+10/10 in each run since. On a miss the robot's status prints ``diagnostics`` (block to pad, height, touched). About two minutes; ``EW2D_TELEOP_PICK_PLACE=0`` skips it."""
 
 from __future__ import annotations
 
@@ -35,7 +38,9 @@ def test_teleop_alone_completes_pick_place_on_8_of_10_seeds(tmp_path):
     store = EpisodeStore(tmp_path / "expert")
     index = {}
     for seed in SEEDS:
-        if run_expert_episode(SIM_CONFIGS["pick_place_fast"], seed, store=store, stop_on_success=True)["success"]:
+        # the whole plan, release and retreat included: an episode cut at the success instant ends with the
+        # fingers just leaving the block, so a replay lagging by a tick could end still touching it
+        if run_expert_episode(SIM_CONFIGS["pick_place_fast"], seed, store=store)["success"]:
             index[seed] = len(store) - 1
     port = free_port()
     env = {**router_env(port), "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
@@ -64,7 +69,7 @@ def test_teleop_alone_completes_pick_place_on_8_of_10_seeds(tmp_path):
                         results[seed] = True
                     except AssertionError:
                         results[seed] = False
-                        print(seed, request(session, KEYS.robot_episode("robot0"), {"op": "status"}),
+                        print(seed, request(session, KEYS.robot_episode("robot0"), {"op": "status"}),  # diagnostics
                               http(url + "/healthz")[1]["takeover"], flush=True)
                 finally:
                     stop(teleop)

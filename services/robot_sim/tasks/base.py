@@ -47,6 +47,11 @@ class Task(ABC):
     def conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, bool]:
         """The current (unlatched) truth of each subtask's condition, by subtask name."""
 
+    def diagnostics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float | bool]:
+        """What the scoring reads, as numbers (why an episode failed: how far the object is from its target,
+        whether the robot still touches it); in the task status as ``diagnostics``."""
+        return {}
+
     # ---- helpers for subclasses
     def robot_touches(self, data: mujoco.MjData, geom_ids) -> bool:
         ids = set(np.atleast_1d(geom_ids).tolist())

@@ -126,3 +126,10 @@ class OpenBox(Task):
         on_pad = np.linalg.norm(pos[:2] - self.pad_xy(data)) < 0.045 and pos[2] < TOY_HALF[2] + 0.01
         return {"open_lid": self.lid_opening(data) > LID_OPEN_M, "take_out": bool(out_of_box),
                 "place": bool(on_pad and not held)}
+
+    def diagnostics(self, model, data) -> dict[str, float | bool]:
+        pos, _ = body_pose(data, "toy")
+        return {"lid_opening_m": round(self.lid_opening(data), 4),
+                "toy_to_pad_m": round(float(np.linalg.norm(pos[:2] - self.pad_xy(data))), 4),
+                "toy_height_m": round(float(pos[2] - TOY_HALF[2]), 4),
+                "toy_touched": bool(self.robot_touches(data, self._toy_geom))}

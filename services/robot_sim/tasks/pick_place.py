@@ -69,3 +69,9 @@ class PickPlace(Task):
         on_pad = np.linalg.norm(pos[:2] - self.pad_xy(data)) < PLACE_TOL_M and pos[2] < BLOCK_HALF[2] + 0.01
         released = not self.robot_touches(data, self._block_geom)
         return {"grasp_lift": bool(lifted), "place": bool(on_pad and released)}
+
+    def diagnostics(self, model, data) -> dict[str, float | bool]:
+        pos, _ = body_pose(data, "block")
+        return {"block_to_pad_m": round(float(np.linalg.norm(pos[:2] - self.pad_xy(data))), 4),
+                "block_height_m": round(float(pos[2] - BLOCK_HALF[2]), 4),
+                "block_touched": bool(self.robot_touches(data, self._block_geom))}
