@@ -293,7 +293,8 @@ class RobotRuntime:
 
     def episode_status(self) -> dict:
         """The task status (episodic robots only), the instruction, the tick, the episode step and the mode."""
-        out = plain(self.robot.task_status()) if isinstance(self.robot, EpisodicRobot) else {}
+        out = {**plain(self.robot.task_status()), "diagnostics": plain(self.robot.task_diagnostics())} \
+            if isinstance(self.robot, EpisodicRobot) else {}
         return {**out, "instruction": self.instruction, "tick": self.tick_index, "step": self.episode_step,
                 "mode": self.mode}
 

@@ -125,6 +125,11 @@ class EpisodicRobot(RobotInterface):
     def task_status(self) -> dict:
         """Progress of the current episode: at least ``score`` and ``success``."""
 
+    def task_diagnostics(self) -> dict:
+        """What the scoring reads, as numbers (how far an object is from its target, whether it is held): why an
+        episode failed. Not per tick: the episode API's status reply and evaluation records carry it."""
+        return {}
+
     @property
     @abstractmethod
     def instruction(self) -> str:

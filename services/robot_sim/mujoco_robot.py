@@ -160,8 +160,11 @@ class MujocoRobot(EpisodicRobot):
     # ---- task
     def task_status(self) -> dict:
         with self._lock:
-            return {**self.progress.status(), "step": self._step, "seed": self._seed,
-                    "diagnostics": self.task.diagnostics(self.model, self.data)}
+            return {**self.progress.status(), "step": self._step, "seed": self._seed}
+
+    def task_diagnostics(self) -> dict:
+        with self._lock:
+            return self.task.diagnostics(self.model, self.data)
 
     @property
     def instruction(self) -> str:

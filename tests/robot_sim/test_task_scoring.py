@@ -73,7 +73,7 @@ def test_open_box_lid_slid_by_hand_scores_the_first_subtask():
         r.send_joint_target(al.REST)
         st = r.task_status()
         assert st["subtasks"] == {"open_lid": True, "take_out": False, "place": False} and st["score"] == 4
-        d = st["diagnostics"]  # what the scoring reads, as numbers: the lid open 0.18 m, the toy still in its box
+        d = r.task_diagnostics()  # what the scoring reads, as numbers: the lid open 0.18 m, the toy still in its box
         assert d["lid_opening_m"] == pytest.approx(0.18, abs=0.01) and not d["toy_touched"]
         assert d["toy_to_pad_m"] > 0.045 and d["toy_height_m"] < 0.01
 
@@ -91,7 +91,7 @@ def test_pick_place_block_dropped_on_the_pad_needs_the_grasp_first():
         assert cond == {"grasp_lift": False, "place": True}
         st = r.task_status()
         assert st["score"] == 0  # placing without the grasp scores nothing
-        d = st["diagnostics"]  # on the pad, resting, not touched
+        d = r.task_diagnostics()  # on the pad, resting, not touched
         assert d["block_to_pad_m"] < 0.01 and abs(d["block_height_m"]) < 0.005 and d["block_touched"] is False
 
 

@@ -10,10 +10,11 @@ import pytest
 from shared import action_layout as al
 from shared.messages import Observation
 from training.eval import EXPERT, BatchPolicy, LockstepEvaluator, LockstepOptions, evaluate_lockstep
+from training.eval.report import markdown
 from tests.training.eval_rig import CAMERA_HW, one_thread, tiny_checkpoint  # noqa: F401 (fixture)
 
 pytest.importorskip("mujoco")
-KEYS = {"seed", "score", "success", "steps", "subtasks", "wall_s"}
+KEYS = {"seed", "score", "success", "steps", "subtasks", "wall_s", "diagnostics"}
 
 
 def test_the_expert_solves_a_seed_through_the_runtime():
@@ -22,6 +23,9 @@ def test_the_expert_solves_a_seed_through_the_runtime():
     assert report["evaluator"] == "lockstep" and report["policy_id"] == "scripted_expert"
     assert ep["success"] and ep["score"] == 10 and ep["steps"] < 330  # ends on success, before the budget
     assert report["mean_score"] == 10.0 and report["success_rate"] == 1.0
+    d = ep["diagnostics"]  # the end state: the block on the pad (within PLACE_TOL_M), resting, let go
+    assert d["block_to_pad_m"] < 0.045 and d["block_height_m"] < 0.01 and d["block_touched"] is False
+    assert "block_to_pad_m=" in markdown(report) and "block_touched=no" in markdown(report)
 
 
 def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_path, one_thread):
@@ -35,6 +39,7 @@ def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_
     assert set(ep) == KEYS and ep["seed"] == 100000 and ep["steps"] == 12
     assert 0 <= ep["score"] <= 10 and isinstance(ep["success"], bool)
     assert set(ep["subtasks"]) == {"open_lid", "take_out", "place"}
+    assert set(ep["diagnostics"]) == {"lid_opening_m", "toy_to_pad_m", "toy_height_m", "toy_touched"}
     assert a["checkpoint"] == str(ckpt) and a["policy_id"] == "tiny-untrained" and a["objects"] == "seen"
     assert a["settings"]["image_hw"] == list(CAMERA_HW) and a["settings"]["latency_ticks"] == 2
     assert chunks >= 4  # asap with a 2-tick inference: a chunk every other tick, the first ones executed

@@ -27,6 +27,9 @@ def test_services_evaluator_short_episode_through_real_processes(tmp_path, monke
     assert ep["seed"] == 100000 and ep["steps"] == 30 and 0 <= ep["score"] <= 10
     assert set(ep["subtasks"]) == {"grasp_lift", "place"}
     assert report["settings"]["image_hw"] == list(CAMERA_HW)
+    # the end state through the episode API: an untrained policy has not carried the block anywhere near the pad
+    assert set(ep["diagnostics"]) == {"block_to_pad_m", "block_height_m", "block_touched"}
+    assert ep["diagnostics"]["block_height_m"] < 0.05
 
 
 def test_two_stacks_side_by_side_each_drive_episodes_and_the_journal_keeps_them_apart(tmp_path, monkeypatch):

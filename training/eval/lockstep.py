@@ -163,7 +163,7 @@ class LockstepEvaluator:
                 free_at, last_step = k + max(1, o.latency_ticks), obs.step
             if self.robot.task_status()["success"]:
                 break
-        status = self.robot.task_status()
+        status = {**self.robot.task_status(), "diagnostics": self.robot.task_diagnostics()}
         return episode_record(seed, status, status["step"], time.perf_counter() - t0)
 
     def settings(self) -> dict:

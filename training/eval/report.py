@@ -34,9 +34,20 @@ def eval_seeds(episodes: int, seed_base: int = DEFAULT_SEED_BASE) -> list[int]:
 
 
 def episode_record(seed: int, status: dict, steps: int, wall_s: float) -> dict[str, Any]:
-    """One episode's result from the task status (``MujocoRobot.task_status`` / the episode request's reply)."""
-    return {"seed": int(seed), "score": int(status["score"]), "success": bool(status["success"]), "steps": int(steps),
-            "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
+    """One episode's result from the task status (``MujocoRobot.task_status`` / the episode request's reply); its
+    ``diagnostics`` (the scene at the end: object to target, held) when the status has them."""
+    out = {"seed": int(seed), "score": int(status["score"]), "success": bool(status["success"]), "steps": int(steps),
+           "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
+    if status.get("diagnostics"):
+        out["diagnostics"] = {str(k): (bool(v) if isinstance(v, bool) else round(float(v), 4))
+                              for k, v in status["diagnostics"].items()}
+    return out
+
+
+def end_state(record: dict) -> str:
+    """The episode's diagnostics as one table cell (``key=value`` pairs), '-' for records without them."""
+    d = record.get("diagnostics") or {}
+    return ", ".join(f"{k}={'yes' if v is True else 'no' if v is False else v}" for k, v in d.items()) or "-"
 
 
 def run_seeds(episode, seeds, progress=None, journal=None) -> list[dict]:
@@ -115,9 +126,9 @@ def markdown(report: dict) -> str:
              f"- checkpoint: {r['checkpoint'] or '-'}",
              "- settings: " + ", ".join(f"{k}={v}" for k, v in r["settings"].items()),
              f"- wall time: {r['wall_s']:.1f} s", "",
-             "| seed | score | success | steps | wall s |", "|---:|---:|:---:|---:|---:|"]
-    lines += [f"| {e['seed']} | {e['score']} | {'yes' if e['success'] else 'no'} | {e['steps']} | {e['wall_s']:.1f} |"
-              for e in r["episodes"]]
+             "| seed | score | success | steps | wall s | end state |", "|---:|---:|:---:|---:|---:|---|"]
+    lines += [f"| {e['seed']} | {e['score']} | {'yes' if e['success'] else 'no'} | {e['steps']} | {e['wall_s']:.1f} "
+              f"| {end_state(e)} |" for e in r["episodes"]]
     wins = sum(1 for e in r["episodes"] if e["success"])
     lo, hi = wilson_interval(wins, len(r["episodes"]))
     lines += ["", f"**mean score {r['mean_score']:.2f} / 10, success rate {r['success_rate']:.0%}** "
