@@ -37,3 +37,14 @@ def test_train_seed_reaches_every_stage_config(monkeypatch, tmp_path, capsys):
     with pytest.raises(SystemExit):
         parse(["--train-seed", "-1"])
     assert "train_seed: must be an integer >= 0" in capsys.readouterr().err
+
+
+def test_dagger_episodes_sets_the_run_budget_and_is_refused_by_the_ablation(capsys):
+    assert parse(["--dagger-episodes", "24"]).cfg.dagger_episodes == 24
+    assert parse([]).cfg.dagger_episodes == 8  # the cpu config's
+    with pytest.raises(SystemExit):
+        parse(["ablation", "--dagger-episodes", "24"])
+    assert "--dagger-episodes: run only" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parse(["--dagger-episodes", "-1"])
+    assert "dagger_episodes and eval_episodes must be >= 0" in capsys.readouterr().err

@@ -34,6 +34,9 @@ def parse(argv=None) -> argparse.Namespace:
                    "(default: torch's, one per core; 1 when other jobs share the cores)")
     p.add_argument("--train-seed", type=int, default=0,
                    help="seed of every training stage (default 0; another seed into another --out repeats a row)")
+    p.add_argument("--dagger-episodes", type=int, default=None,
+                   help="run: policy rollouts of the DAgger step (default: the config's; seeds already collected "
+                        "into OUT/dagger are kept)")
     p.add_argument("--eval-workers", type=thread_count, default=1,
                    help="the eval step's lock-step episodes in this many processes (one core each; same results)")
     p.add_argument("--no-progress", action="store_true")
@@ -42,6 +45,10 @@ def parse(argv=None) -> argparse.Namespace:
         a.cfg = get_pipeline_config(a.config)
         if a.train_seed:
             a.cfg = a.cfg.with_(train_seed=a.train_seed)
+        if a.dagger_episodes is not None:
+            if a.command != "run":
+                raise ValueError("--dagger-episodes: run only (the ablation's rows share the config's DAgger budget)")
+            a.cfg = a.cfg.with_(dagger_episodes=a.dagger_episodes)
     except (KeyError, ValueError) as e:
         p.error(str(e).strip("'\""))
     a.steps = [s for s in a.steps.split(",") if s]
