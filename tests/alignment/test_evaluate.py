@@ -11,7 +11,7 @@ import torch
 from training.geoformer.aligner import Aligner
 from training.geoformer.baselines import OrbRansac, project_depth_inpaint
 from training.geoformer.config import get_config
-from training.geoformer.data import sim_pairs, synthetic_pairs, table_homography
+from training.geoformer.data import nominal_coverage, sim_pairs, synthetic_pairs, table_homography
 from training.geoformer.evaluate import (dynamic_mask, evaluate_pairs, fill_from_reference, fill_unsupported,
                                         image_metrics, load_lpips, pose_warp)
 from training.geoformer.model import GeoFormer
@@ -67,6 +67,17 @@ def test_table_homography_identity_and_depth_projection_identity():
     K = np.array([[30.0, 0, 15], [0, 30.0, 10], [0, 0, 1]])
     out = project_depth_inpaint(img, np.ones((20, 30)), K, K, np.eye(4), (20, 30))
     assert np.array_equal(out, img)
+
+
+def test_nominal_coverage_by_hand():
+    h, w = 40, 60
+    assert nominal_coverage(np.eye(3), h, w) == 1.0  # the same view: every ego pixel lands inside
+    # ego -> robot doubles about the centre: only the central half in each direction lands inside, a quarter
+    c = np.array([[1, 0, -(w - 1) / 2], [0, 1, -(h - 1) / 2], [0, 0, 1]], float)
+    zoom = np.linalg.inv(c) @ np.diag([2.0, 2.0, 1.0]) @ c
+    assert nominal_coverage(zoom, h, w) == pytest.approx(0.25, abs=0.02)
+    shift = np.array([[1, 0, w / 2], [0, 1, 0], [0, 0, 1]], float)  # half the canvas shifted out to the right
+    assert nominal_coverage(shift, h, w) == pytest.approx(0.5, abs=0.02)
 
 
 def test_sim_pairs_same_state_two_cameras():

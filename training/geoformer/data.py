@@ -162,6 +162,20 @@ def _camera_rays(R: np.ndarray, fovy_deg: float, h: int, w: int, uv: np.ndarray)
     return d @ R.T
 
 
+def nominal_coverage(H_ego_to_robot: np.ndarray, h: int, w: int) -> float:
+    """The coverage c (mean of the valid-support mask M_T, paper eq. (15)'s L_cov) that a calibration predicts:
+    the fraction of the h x w ego canvas whose pixels the ego -> robot pixel homography sends inside the robot's
+    h x w view. With the table-plane homography of the rig's nominal head pose it is a prior for the coverage
+    band's lower bound that needs no paired frame (the sim rig: 0.539; the paper's band [0.4, 0.8])."""
+    ys, xs = np.mgrid[0:h, 0:w]
+    pts = np.stack([xs.ravel(), ys.ravel(), np.ones(h * w)], 0).astype(np.float64)
+    q = np.asarray(H_ego_to_robot, np.float64) @ pts
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = q[0] / q[2], q[1] / q[2]
+    inside = (q[2] > 0) & (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
+    return float(inside.mean())
+
+
 def table_homography(ego_pose, robot_pose, ego_fovy: float, robot_fovy: float, h: int, w: int) -> np.ndarray:
     """Calibrated projection for Project+Inpaint in sim: the pixel homography ego -> robot camera induced by the
     table plane z = 0 (flat-scene depth from calibration instead of a monocular depth network)."""
