@@ -69,7 +69,7 @@ def test_teleop_alone_completes_pick_place_on_8_of_10_seeds(tmp_path):
                         results[seed] = True
                     except AssertionError:
                         results[seed] = False
-                        print(seed, request(session, KEYS.robot_episode("robot0"), {"op": "status"}),  # diagnostics
+                        print(seed, request(session, KEYS.robot_episode("robot0"), {"op": "status"}),  # with its diagnostics
                               http(url + "/healthz")[1]["takeover"], flush=True)
                 finally:
                     stop(teleop)

@@ -49,7 +49,8 @@ class Task(ABC):
 
     def diagnostics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float | bool]:
         """What the scoring reads, as numbers (why an episode failed: how far the object is from its target,
-        whether the robot still touches it); in the task status as ``diagnostics``."""
+        whether the robot still touches it): ``MujocoRobot.task_diagnostics``, the episode API's status reply and
+        every evaluation record carry it as ``diagnostics``. Not called per tick."""
         return {}
 
     # ---- helpers for subclasses
