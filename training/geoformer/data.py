@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from kornia.geometry.conversions import normalize_homography
 from safetensors import safe_open
 from safetensors.torch import save_file
 
@@ -30,7 +31,7 @@ from services.robot_sim.model.layout import EGO_FOVY_DEG, HEAD_HOME, TOP_CAMERA
 from services.robot_sim.mujoco_robot import MujocoRobot
 from training.geoformer.config import GeoFormerConfig
 from training.geoformer.sl3 import sl3_exp
-from training.geoformer.warp import pixel_matrices, warp
+from training.geoformer.warp import pixel_matrices, support_mask, warp
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
@@ -164,16 +165,13 @@ def _camera_rays(R: np.ndarray, fovy_deg: float, h: int, w: int, uv: np.ndarray)
 
 def nominal_coverage(H_ego_to_robot: np.ndarray, h: int, w: int) -> float:
     """The coverage c (mean of the valid-support mask M_T, paper eq. (15)'s L_cov) that a calibration predicts:
-    the fraction of the h x w ego canvas whose pixels the ego -> robot pixel homography sends inside the robot's
-    h x w view. With the table-plane homography of the rig's nominal head pose it is a prior for the coverage
-    band's lower bound that needs no paired frame (the sim rig: 0.539; the paper's band [0.4, 0.8])."""
-    ys, xs = np.mgrid[0:h, 0:w]
-    pts = np.stack([xs.ravel(), ys.ravel(), np.ones(h * w)], 0).astype(np.float64)
-    q = np.asarray(H_ego_to_robot, np.float64) @ pts
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u, v = q[0] / q[2], q[1] / q[2]
-    inside = (q[2] > 0) & (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
-    return float(inside.mean())
+    ``support_mask`` of the normalized warp of the ego -> robot pixel homography on an h x w canvas, i.e. how much
+    of the ego canvas the robot's view covers. With the table-plane homography of the rig's nominal head pose it is
+    a prior for the coverage band's lower bound that needs no paired frame (the sim rig: 0.540; the paper's band
+    [0.4, 0.8])."""
+    H = torch.as_tensor(np.asarray(H_ego_to_robot, np.float64))[None]
+    T = normalize_homography(H, (h, w), (h, w))  # the inverse of ``pixel_matrices``' ego_to_robot
+    return float(support_mask(T, (h, w)).mean())
 
 
 def table_homography(ego_pose, robot_pose, ego_fovy: float, robot_fovy: float, h: int, w: int) -> np.ndarray:

@@ -47,7 +47,7 @@ ARMS: dict[str, tuple[str, dict]] = {
     "default": ("default", {}),
     "default-seed1": ("default", dict(seed=1)),
     # the coverage band's lower bound from the rig's nominal calibration instead of the paper's 0.4: the table-plane
-    # homography of the nominal head pose covers 0.539 of the ego canvas (``nominal_coverage``), minus 0.05 for
+    # homography of the nominal head pose covers 0.540 of the ego canvas (``nominal_coverage``), minus 0.05 for
     # head motion. The adversarial term leans on the lower bound (the default sits at 0.42; the truth is ~0.52)
     "cov-nominal": ("default", dict(coverage_min=0.49)),
     "cov-nominal-seed1": ("default", dict(coverage_min=0.49, seed=1)),
