@@ -30,6 +30,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--batch-size", type=int, default=None, help="override the config's global batch size")
     p.add_argument("--seed", type=int, default=None,
                    help="override the config's seed (initialisation, batches, noise, augmentation, dropout)")
+    p.add_argument("--aug-shift", type=int, default=None,
+                   help="override the image shift augmentation's largest offset in pixels (0: none)")
     p.add_argument("--max-minutes", type=float, default=None, help="stop (saved, resumable) after this long")
     p.add_argument("--until-step", type=int, default=None, help="stop (saved, resumable) at this step")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
@@ -44,7 +46,8 @@ def parse(argv=None) -> argparse.Namespace:
         cfg = get_train_config(a.config or f"cpu-stage{a.stage}")
         if a.seed is not None and a.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {a.seed}")
-        changes = {k: v for k, v in (("steps", a.steps), ("batch_size", a.batch_size), ("seed", a.seed))
+        changes = {k: v for k, v in (("steps", a.steps), ("batch_size", a.batch_size), ("seed", a.seed),
+                                                          ("aug_shift_px", a.aug_shift))
                    if v is not None}
         if a.steps is not None and cfg.warmup_steps >= a.steps:
             changes["warmup_steps"] = a.steps // 10  # a shortened run keeps a proportionate warmup

@@ -41,6 +41,7 @@ class TrainConfig:
     ema_decay: float = 0.999  # > 0: the checkpoint ships an EMA of the weights (warmed up: min(d, (1+k)/(10+k)))
     drop_failed: bool = True  # leave out episodes whose meta says success: false (a failed scripted demo)
     augment: bool = True  # image shift + colour jitter (training.train.augment)
+    aug_shift_px: int = 4  # the shift's largest offset in pixels (0: colour jitter only)
     seed: int = 0
     num_workers: int = 1  # DataLoader processes decoding frames
     save_every: int = 500  # resume state + checkpoint every N steps (and at the end)
@@ -51,6 +52,8 @@ class TrainConfig:
         if self.stage not in (1, 2, 3):
             raise ValueError(f"stage: expected 1, 2 or 3, got {self.stage}")
         object.__setattr__(self, "mix", check_weights(self.mix))
+        if int(self.aug_shift_px) < 0:
+            raise ValueError(f"aug_shift_px: must be >= 0, got {self.aug_shift_px}")
         for name in ("batch_size", "steps", "save_every", "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")

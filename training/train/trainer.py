@@ -208,7 +208,7 @@ def _step(cfg, net, model, opt, batch, k, rows, d: Dist) -> tuple[float, float, 
     torch.manual_seed(step_seed(cfg.seed, k, 2 + d.rank))  # dropout
     if cfg.augment:
         g = torch.Generator().manual_seed(step_seed(cfg.seed, k, 100 + d.rank))
-        batch["images"] = {c: augment_images(v, g) for c, v in batch["images"].items()}
+        batch["images"] = {c: augment_images(v, g, max_shift=cfg.aug_shift_px) for c, v in batch["images"].items()}
     noise, times = flow_draws(model.config, cfg.batch_size, cfg.seed, k)
     pad = batch["action_is_pad"]
     keep_local = (~pad).sum().to(torch.float64)
