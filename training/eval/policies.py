@@ -28,6 +28,7 @@ from services.robot_sim.mujoco_robot import MujocoRobot
 from training.policy import PolicyModel
 
 EXPERT = "expert"  # the policy spec of the scripted expert
+EXPERT_POLICY_ID = "scripted_expert"  # its reports' policy_id
 PolicySpec = str | Path | PolicyModel | Policy | Callable[[dict], Any]
 
 
@@ -64,7 +65,7 @@ class ExpertPolicy:
 
     def __init__(self, robot: MujocoRobot, horizon: int = HORIZON):
         self.robot, self.horizon = robot, int(horizon)
-        self.metadata: dict[str, Any] = {"policy_id": "scripted_expert", "trained": False, "checkpoint": None,
+        self.metadata: dict[str, Any] = {"policy_id": EXPERT_POLICY_ID, "trained": False, "checkpoint": None,
                                          "cameras": [], "camera_hw": list(robot.config.image_hw), "horizon": horizon}
         self._expert: Expert | None = None
         self._done = 0  # commands the expert has produced (for ticks 1 .. done of the episode)

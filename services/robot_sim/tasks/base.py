@@ -53,6 +53,11 @@ class Task(ABC):
         every evaluation record carry it as ``diagnostics``. Not called per tick."""
         return {}
 
+    def layout(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        """Where the seed put things (object and target positions [m], yaws [rad]), read at an episode's start:
+        what ``training.eval.difficulty`` sets beside per-seed success. Not called per tick."""
+        return {}
+
     # ---- helpers for subclasses
     def robot_touches(self, data: mujoco.MjData, geom_ids) -> bool:
         ids = set(np.atleast_1d(geom_ids).tolist())

@@ -127,6 +127,14 @@ class OpenBox(Task):
         return {"open_lid": self.lid_opening(data) > LID_OPEN_M, "take_out": bool(out_of_box),
                 "place": bool(on_pad and not held)}
 
+    def layout(self, model, data) -> dict[str, float]:
+        bx, by = self.box_xy(model)
+        pos, rot = body_pose(data, "toy")
+        px, py = self.pad_xy(data)
+        return {k: round(float(v), 4) for k, v in (
+            ("box_x", bx), ("box_y", by), ("toy_dx", pos[0] - bx), ("toy_dy", pos[1] - by),
+            ("toy_yaw", np.arctan2(rot[1, 0], rot[0, 0])), ("pad_x", px), ("pad_y", py))}
+
     def diagnostics(self, model, data) -> dict[str, float | bool]:
         pos, _ = body_pose(data, "toy")
         return {"lid_opening_m": round(self.lid_opening(data), 4),

@@ -70,6 +70,13 @@ class PickPlace(Task):
         released = not self.robot_touches(data, self._block_geom)
         return {"grasp_lift": bool(lifted), "place": bool(on_pad and released)}
 
+    def layout(self, model, data) -> dict[str, float]:
+        pos, rot = body_pose(data, "block")
+        px, py = self.pad_xy(data)
+        return {k: round(float(v), 4) for k, v in (
+            ("block_x", pos[0]), ("block_y", pos[1]), ("block_yaw", np.arctan2(rot[1, 0], rot[0, 0])),
+            ("pad_x", px), ("pad_y", py))}
+
     def diagnostics(self, model, data) -> dict[str, float | bool]:
         pos, _ = body_pose(data, "block")
         return {"block_to_pad_m": round(float(np.linalg.norm(pos[:2] - self.pad_xy(data))), 4),
