@@ -26,6 +26,9 @@ def test_the_expert_solves_a_seed_through_the_runtime():
     d = ep["diagnostics"]  # the end state: the block on the pad (within PLACE_TOL_M), resting, let go
     assert d["block_to_pad_m"] < 0.045 and d["block_height_m"] < 0.01 and d["block_touched"] is False
     assert "block_to_pad_m=" in markdown(report) and "block_touched=no" in markdown(report)
+    done = ep["done_step"]  # when each subtask latched: in order, the last one at the episode's end
+    assert list(done) == ["grasp_lift", "place"] and 0 < done["grasp_lift"] < done["place"] == ep["steps"]
+    assert f"grasp_lift@{done['grasp_lift']}, place@{done['place']}" in markdown(report)
 
 
 def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_path, one_thread):

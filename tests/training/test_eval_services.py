@@ -9,10 +9,21 @@ import json
 import pytest
 
 from training.eval.__main__ import main
-from training.eval.services import ServicesEvaluator, ServicesOptions
+from training.eval.report import episode_record
+from training.eval.services import ServicesEvaluator, ServicesOptions, score_by
 from tests.training.eval_rig import CAMERA_HW, one_thread, tiny_checkpoint  # noqa: F401 (fixture)
 
 pytest.importorskip("mujoco")
+
+
+def test_a_subtask_latched_after_the_budget_does_not_count():
+    status = {"subtasks": {"a": True, "b": True}, "done_step": {"a": 5, "b": 40}, "points": {"a": 4, "b": 6},
+              "diagnostics": {"d_m": 0.1}}
+    got = score_by(status, 30)  # the poll landed at step 40; the budget ended at 30
+    assert got["score"] == 4 and got["success"] is False and got["subtasks"] == {"a": True, "b": False}
+    assert got["done_step"] == {"a": 5}
+    assert episode_record(1, got, 30, 0.5)["done_step"] == {"a": 5}
+    assert score_by(status, 40)["success"] is True
 
 
 def test_services_evaluator_short_episode_through_real_processes(tmp_path, monkeypatch):

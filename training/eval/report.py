@@ -35,13 +35,21 @@ def eval_seeds(episodes: int, seed_base: int = DEFAULT_SEED_BASE) -> list[int]:
 
 def episode_record(seed: int, status: dict, steps: int, wall_s: float) -> dict[str, Any]:
     """One episode's result from the task status (``MujocoRobot.task_status`` / the episode request's reply); its
-    ``diagnostics`` (the scene at the end: object to target, held) when the status has them."""
+    ``diagnostics`` (the scene at the end: object to target, held) and ``done_step`` (the episode step each
+    subtask latched at: how long the lid took, say) when the status has them."""
     out = {"seed": int(seed), "score": int(status["score"]), "success": bool(status["success"]), "steps": int(steps),
            "subtasks": {str(k): bool(v) for k, v in status["subtasks"].items()}, "wall_s": round(float(wall_s), 3)}
+    if status.get("done_step"):
+        out["done_step"] = {str(k): int(v) for k, v in status["done_step"].items()}
     if status.get("diagnostics"):
         out["diagnostics"] = {str(k): (bool(v) if isinstance(v, bool) else round(float(v), 4))
                               for k, v in status["diagnostics"].items()}
     return out
+
+
+def done_at(record: dict) -> str:
+    """The steps its subtasks latched at as one table cell (``name@step``), '-' when none did (or not recorded)."""
+    return ", ".join(f"{k}@{v}" for k, v in (record.get("done_step") or {}).items()) or "-"
 
 
 def end_state(record: dict) -> str:
@@ -126,9 +134,10 @@ def markdown(report: dict) -> str:
              f"- checkpoint: {r['checkpoint'] or '-'}",
              "- settings: " + ", ".join(f"{k}={v}" for k, v in r["settings"].items()),
              f"- wall time: {r['wall_s']:.1f} s", "",
-             "| seed | score | success | steps | wall s | end state |", "|---:|---:|:---:|---:|---:|---|"]
+             "| seed | score | success | steps | wall s | done at step | end state |",
+             "|---:|---:|:---:|---:|---:|---|---|"]
     lines += [f"| {e['seed']} | {e['score']} | {'yes' if e['success'] else 'no'} | {e['steps']} | {e['wall_s']:.1f} "
-              f"| {end_state(e)} |" for e in r["episodes"]]
+              f"| {done_at(e)} | {end_state(e)} |" for e in r["episodes"]]
     wins = sum(1 for e in r["episodes"] if e["success"])
     lo, hi = wilson_interval(wins, len(r["episodes"]))
     lines += ["", f"**mean score {r['mean_score']:.2f} / 10, success rate {r['success_rate']:.0%}** "

@@ -74,7 +74,8 @@ def score_by(status: dict, max_steps: int) -> dict:
     done = {k: bool(v) and status.get("done_step", {}).get(k, 0) <= max_steps for k, v in status["subtasks"].items()}
     points = status.get("points", {})
     return {"score": sum(int(points.get(k, 0)) for k, v in done.items() if v), "success": all(done.values()),
-            "subtasks": done, "diagnostics": status.get("diagnostics", {})}  # the scene when the wait ended
+            "subtasks": done, "diagnostics": status.get("diagnostics", {}),  # the scene when the wait ended
+            "done_step": {k: v for k, v in status.get("done_step", {}).items() if done.get(k)}}
 
 
 def drive_episode(session, keys: Keys, robot_id: str, task: str, seed: int, *, max_steps: int | None = None,
