@@ -10,7 +10,8 @@ from training.eval.difficulty import layout_correlation, main, pooled_outcomes, 
 
 
 def _report(scores: dict[int, int], policy_id="p", task="open_box", objects="seen"):
-    return {"task": task, "objects": objects, "policy_id": policy_id, "evaluator": "lockstep", "settings": {}, "checkpoint": None,
+    return {"task": task, "objects": objects, "policy_id": policy_id, "evaluator": "lockstep", "settings": {},
+            "checkpoint": None,
             "episodes": [{"seed": s, "score": v, "success": v == 10} for s, v in scores.items()]}
 
 
