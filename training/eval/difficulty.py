@@ -22,6 +22,10 @@ from training.eval.merge import load_report
 from training.eval.policies import EXPERT_POLICY_ID as EXPERT_ID
 
 
+def _counted(report: dict, include_expert: bool) -> bool:
+    return include_expert or report.get("policy_id") != EXPERT_ID
+
+
 def pooled_outcomes(reports: list[dict], *, include_expert: bool = False) -> dict[int, dict]:
     """Per seed over every report: ``runs``, ``solved``, ``rate`` and the ``scores``. The reports must share task
     and object set (ValueError naming both otherwise)."""
@@ -30,7 +34,7 @@ def pooled_outcomes(reports: list[dict], *, include_expert: bool = False) -> dic
         raise ValueError(f"reports: one task and object set expected, got {sorted(map(str, keys))}")
     per: dict[int, dict] = defaultdict(lambda: {"runs": 0, "solved": 0, "scores": []})
     for r in reports:
-        if not include_expert and r.get("policy_id") == EXPERT_ID:
+        if not _counted(r, include_expert):
             continue
         for e in r.get("episodes", []):
             s = per[int(e["seed"])]
@@ -105,7 +109,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    used = sum(1 for r in reports if a.include_expert or r.get("policy_id") != EXPERT_ID)
+    used = sum(_counted(r, a.include_expert) for r in reports)
     md = to_markdown(outcomes, layouts, corr, used)
     print(md, end="")
     result = {"task": task, "objects": objects, "reports": used,

@@ -69,6 +69,16 @@ def yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
+def yaw_of(rot: np.ndarray) -> float:
+    """The heading [rad] of a body resting upright (its rotation matrix's x axis in the table plane)."""
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
+def rounded(**values) -> dict[str, float]:
+    """Scene numbers as a task's ``layout`` / ``diagnostics`` report them: floats to 0.1 mm (or 1e-4 rad)."""
+    return {k: round(float(v), 4) for k, v in values.items()}
+
+
 def set_free_pose(model, data, body: str, pos, quat=(1, 0, 0, 0)) -> None:
     j = model.body(body).jntadr[0]
     adr, dadr = model.jnt_qposadr[j], model.jnt_dofadr[j]

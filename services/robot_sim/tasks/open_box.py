@@ -19,7 +19,8 @@ from services.robot_sim.model import names
 from services.robot_sim.tasks.base import Subtask, Task
 from services.robot_sim.tasks.object_sets import UNSEEN_SHAPES, check_object_set, draw_look
 from services.robot_sim.tasks.objects import (
-    ENV, add_free_box, add_free_shapes, add_target_pad, body_pose, set_free_pose, show_shape, yaw_quat,
+    ENV, add_free_box, add_free_shapes, add_target_pad, body_pose, rounded, set_free_pose, show_shape, yaw_of,
+    yaw_quat,
 )
 
 BOX_HALF = (0.115, 0.09)  # outer half extents in x, y [m]
@@ -131,9 +132,8 @@ class OpenBox(Task):
         bx, by = self.box_xy(model)
         pos, rot = body_pose(data, "toy")
         px, py = self.pad_xy(data)
-        return {k: round(float(v), 4) for k, v in (
-            ("box_x", bx), ("box_y", by), ("toy_dx", pos[0] - bx), ("toy_dy", pos[1] - by),
-            ("toy_yaw", np.arctan2(rot[1, 0], rot[0, 0])), ("pad_x", px), ("pad_y", py))}
+        return rounded(box_x=bx, box_y=by, toy_dx=pos[0] - bx, toy_dy=pos[1] - by, toy_yaw=yaw_of(rot), pad_x=px,
+                       pad_y=py)
 
     def diagnostics(self, model, data) -> dict[str, float | bool]:
         pos, _ = body_pose(data, "toy")

@@ -12,7 +12,7 @@ import numpy as np
 from services.robot_sim.tasks.base import Subtask, Task
 from services.robot_sim.tasks.object_sets import UNSEEN_SHAPES, check_object_set, draw_look
 from services.robot_sim.tasks.objects import (
-    add_free_box, add_free_shapes, add_target_pad, body_pose, set_free_pose, show_shape, yaw_quat,
+    add_free_box, add_free_shapes, add_target_pad, body_pose, rounded, set_free_pose, show_shape, yaw_of, yaw_quat,
 )
 
 BLOCK_HALF = (0.02, 0.045, 0.02)
@@ -73,9 +73,7 @@ class PickPlace(Task):
     def layout(self, model, data) -> dict[str, float]:
         pos, rot = body_pose(data, "block")
         px, py = self.pad_xy(data)
-        return {k: round(float(v), 4) for k, v in (
-            ("block_x", pos[0]), ("block_y", pos[1]), ("block_yaw", np.arctan2(rot[1, 0], rot[0, 0])),
-            ("pad_x", px), ("pad_y", py))}
+        return rounded(block_x=pos[0], block_y=pos[1], block_yaw=yaw_of(rot), pad_x=px, pad_y=py)
 
     def diagnostics(self, model, data) -> dict[str, float | bool]:
         pos, _ = body_pose(data, "block")
