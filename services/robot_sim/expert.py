@@ -157,7 +157,8 @@ def run_expert_episode(config: SimConfig, seed: int, store=None, robot: MujocoRo
                     break
             status = robot.task_status()
             result = {"success": bool(status["success"]), "score": int(status["score"]), "steps": steps,
-                      "subtasks": status["subtasks"], "seed": int(seed), "ik_failures": expert.ik_failures}
+                      "subtasks": status["subtasks"], "seed": int(seed), "ik_failures": expert.ik_failures,
+                      "diagnostics": robot.task_diagnostics()}
             if writer is not None:
                 writer.set_meta(success=result["success"], score=result["score"], subtasks=status["subtasks"])
         except BaseException as e:

@@ -29,6 +29,19 @@ def test_expert_success_rate_on_fixed_seeds(task):
     assert all(r["score"] == 10 for r in results if r["success"])
 
 
+def test_open_box_expert_sets_the_toy_near_the_pad_centre():
+    """The place moves aim the toy's own centre at the pad (closed loop, ``grasp.place(body=...)``). Measured on
+    seeds 0-5: the toy ends 0.8-3.0 cm from the centre (mean 1.7), 6/6 solved; aiming the palm instead, 5/6 and
+    3.3-5.3 cm (mean 3.9), so the bounds below fail on the old moves."""
+    cfg = SimConfig(task="open_box", render=False)
+    with MujocoRobot(cfg) as robot:
+        results = [run_expert_episode(cfg, seed, robot=robot) for seed in SEEDS[:6]]
+    dist = [r["diagnostics"]["toy_to_pad_m"] for r in results if r["success"]]
+    print("toy to pad centre [m]:", dist)
+    assert len(dist) >= 5
+    assert np.mean(dist) < 0.025 and max(dist) < 0.035, dist
+
+
 def test_expert_episode_is_recorded_with_images_and_sent_commands(tmp_path):
     cfg = SimConfig(task="pick_place", image_hw=(48, 64))
     store = EpisodeStore(tmp_path)

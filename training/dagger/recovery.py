@@ -71,6 +71,7 @@ def _rise(dz: float):
 # per task: (lift to z, object centre height when placed, carry height) of the plan's place moves
 CARRY = {"pick_place": (0.14, pick_place.BLOCK_HALF[2], 0.14),
          "open_box": (open_box.WALL_H + open_box.TOY_HALF[2] + 0.12, open_box.TOY_HALF[2], open_box_plan.CARRY_Z)}
+HELD = {"open_box": "toy"}  # the object the place moves aim at the pad (pick_place: the palm, see grasp.place)
 
 
 def _raised_to(z: float):
@@ -87,7 +88,7 @@ def carry_scripts(task: str) -> dict:
     lift_z, rest_z, carry_z = CARRY[task]
     pad = lambda s: s.task.pad_xy(s.robot.data)  # noqa: E731
     return {"left": [Waypoint(0.5, None, None, "rest")],
-            "right": [Waypoint(1.0, _raised_to(lift_z), None, "lift"), *place(pad, rest_z, carry_z)]}
+            "right": [Waypoint(1.0, _raised_to(lift_z), None, "lift"), *place(pad, rest_z, carry_z, body=HELD.get(task))]}
 
 
 def retreat_scripts() -> dict:

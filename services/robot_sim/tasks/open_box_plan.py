@@ -51,7 +51,7 @@ def plan(scene, starts) -> dict:
     right = [
         Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
         *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
-        *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z),
+        *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z, body="toy"),
         Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True, home=True),
     ]
     return {"left": left, "right": right}

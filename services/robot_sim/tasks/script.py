@@ -48,6 +48,7 @@ class Waypoint:
     timeout: float = 10.0
     joint_space: bool = False  # free-space move: interpolate joints towards the IK of the end pose
     home: bool = False  # joint-space move back to the joints the arm started the plan at (``pose``: their palm pose)
+    exact: bool = False  # the target matters to the task (an aimed joint-space move): operator variation leaves it
 
 
 def interpolate_pose(a: pin.SE3, b: pin.SE3, s: float) -> pin.SE3:

@@ -56,7 +56,8 @@ NONE = OperatorVariation(pace=(1.0, 1.0), duration_jitter=0.0, pause_prob=0.0, o
 
 def is_free_space(wp: Waypoint) -> bool:
     """A move through free space whose exact target does not matter to the task (not ``home``)."""
-    return wp.pose is not None and not wp.home and (wp.joint_space or wp.label.endswith("retreat"))
+    return (wp.pose is not None and not wp.home and not wp.exact
+            and (wp.joint_space or wp.label.endswith("retreat")))
 
 
 def _offset(pose, delta: np.ndarray):
