@@ -53,6 +53,47 @@ def test_only_free_space_moves_are_offset_and_within_bounds():
     assert [is_free_space(w) for w in _plan()] == [True, False, False, True, True, False]
 
 
+def test_an_exact_joint_space_move_keeps_its_target():
+    """The place moves' aimed descent is a joint-space move whose end is the object's set-down point: no offset."""
+    aimed = Waypoint(1.5, ORIGIN, None, "lower", joint_space=True, exact=True)
+    assert not is_free_space(aimed) and is_free_space(Waypoint(1.5, ORIGIN, None, "lower", joint_space=True))
+    for seed in range(20):
+        out = vary([aimed], OperatorVariation(pause_prob=1.0), np.random.default_rng(seed))
+        assert [w.label for w in out] == ["lower"] and out[0].pose is ORIGIN
+
+
+def test_the_place_moves_aim_the_held_object_and_leave_the_descent_unvaried():
+    from services.robot_sim.tasks.grasp import place
+    labels = [w.label for w in place((0.3, -0.2), 0.02, 0.2, body="toy")]
+    assert labels == ["carry", "aim", "lower", "adjust", "set_down", "release", "open", "retreat"]
+    assert [w.label for w in place((0.3, -0.2), 0.02, 0.2)] == ["carry", "lower", "release", "open", "retreat"]
+    lower = place((0.3, -0.2), 0.02, 0.2, body="toy")[2]
+    assert lower.joint_space and lower.exact and not is_free_space(lower)
+
+
+class _Scene:
+    """What ``place``'s aimed moves read: the commanded palm pose and the held object's measured pose."""
+    def __init__(self, palm, obj):
+        self.current_pose = pin.SE3(np.eye(3), np.array(palm, float))
+        self._obj = pin.SE3(np.eye(3), np.array(obj, float))
+
+    def pose(self, body):
+        assert body == "toy"
+        return self._obj
+
+
+def test_the_aim_moves_the_palm_by_the_object_error():
+    from services.robot_sim.tasks.grasp import ADJUST_DZ, DROP_DZ, GRASP_DZ, place
+    wps = place((0.30, -0.20), 0.02, 0.20, body="toy")
+    scene = _Scene(palm=(0.31, -0.18, 0.20), obj=(0.33, -0.17, 0.17))  # object 3 cm / 3 cm off the target
+    aim = wps[1].pose(scene).translation
+    np.testing.assert_allclose(aim, [0.28, -0.21, 0.20], atol=1e-12)  # palm - (object - target), at carry height
+    low = wps[2].pose(scene).translation
+    np.testing.assert_allclose(low, [0.28, -0.21, 0.02 + GRASP_DZ + DROP_DZ + ADJUST_DZ], atol=1e-12)
+    set_down = wps[4].pose(scene).translation  # straight down from where the palm is commanded
+    np.testing.assert_allclose(set_down, [0.31, -0.18, 0.02 + GRASP_DZ + DROP_DZ], atol=1e-12)
+
+
 def test_pace_and_jitter_bound_every_duration():
     v = OperatorVariation(pause_prob=0.0)
     lo, hi = v.pace[0] * (1 - v.duration_jitter), v.pace[1] * (1 + v.duration_jitter)
