@@ -88,7 +88,8 @@ def carry_scripts(task: str) -> dict:
     lift_z, rest_z, carry_z = CARRY[task]
     pad = lambda s: s.task.pad_xy(s.robot.data)  # noqa: E731
     return {"left": [Waypoint(0.5, None, None, "rest")],
-            "right": [Waypoint(1.0, _raised_to(lift_z), None, "lift"), *place(pad, rest_z, carry_z, body=HELD.get(task))]}
+            "right": [Waypoint(1.0, _raised_to(lift_z), None, "lift"),
+                      *place(pad, rest_z, carry_z, body=HELD.get(task))]}
 
 
 def retreat_scripts() -> dict:

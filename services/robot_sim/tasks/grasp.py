@@ -47,7 +47,7 @@ def place(target_xy, rest_z: float, carry_z: float, prefix: str = "", body: str 
     """Carry at ``carry_z`` above ``target_xy`` (callable or value), lower so the bar centre is at ``rest_z``.
 
     With ``body`` (the object in the hand) the moves aim the *object's* centre at the target, closed loop: over the
-    target, at the end of the descent (``ADJUST_DZ`` above the set-down, clear of the table) the commanded palm
+    target and again at the end of the descent (``ADJUST_DZ`` above the set-down, clear of the table) the commanded palm
     moves by how far the object's measured centre is from the target, which takes out both the object's offset in
     the grasp and the arm's tracking error under the load; then it sets down straight and lets go; the retreat
     rises straight up (towards the target's xy it dragged the object). The descent is a joint-space move: the
