@@ -71,7 +71,7 @@ def _rise(dz: float):
 # per task: (lift to z, object centre height when placed, carry height) of the plan's place moves
 CARRY = {"pick_place": (0.14, pick_place.BLOCK_HALF[2], 0.14),
          "open_box": (open_box.WALL_H + open_box.TOY_HALF[2] + 0.12, open_box.TOY_HALF[2], open_box_plan.CARRY_Z)}
-HELD = {"open_box": "toy"}  # the object the place moves aim at the pad (pick_place: the palm, see grasp.place)
+HELD = {"open_box": open_box_plan.HELD}  # the body the place moves aim at the pad (pick_place aims the palm)
 
 
 def _raised_to(z: float):

@@ -15,6 +15,7 @@ from services.robot_sim.tasks.script import HAND_OPEN, HAND_POWER, HAND_THUMB_IN
 
 PULL_M = LID_TRAVEL - 0.015  # stop just short of the rail's end
 CARRY_Z = 0.20
+HELD = "toy"  # the body the right hand carries and the place moves aim at the pad
 
 
 def handle_grasp(scene, dz: float) -> pin.SE3:
@@ -51,7 +52,7 @@ def plan(scene, starts) -> dict:
     right = [
         Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
         *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
-        *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z, body="toy"),
+        *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z, body=HELD),
         Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True, home=True),
     ]
     return {"left": left, "right": right}
