@@ -29,6 +29,9 @@ class PolicyConfig:
     # image encoder: a small CNN shared across cameras (stride-2 stages), pooled to a token grid per camera
     cnn_channels: tuple[int, ...] = (16, 32, 64, 96)
     tokens_hw: tuple[int, int] = (2, 2)  # prefix tokens per camera = tokens_hw[0] * tokens_hw[1]
+    # > 0: also one token per camera of this many spatial-softmax keypoints (expected image x, y of learned feature
+    # maps): average-pooled tokens keep little of *where* things are (the pad), keypoints keep it exactly
+    keypoints: int = 0
     # instruction: hashed word uni/bi-grams -> EmbeddingBag, trained with the policy (no external weights)
     vocab_buckets: int = 4096
     max_tokens: int = 32
@@ -49,6 +52,8 @@ class PolicyConfig:
             raise ValueError(f"width {self.width} must be divisible by heads {self.heads}")
         if len(set(self.cameras)) != len(self.cameras) or not self.cameras:
             raise ValueError(f"cameras must be distinct and non-empty, got {self.cameras}")
+        if self.keypoints < 0:
+            raise ValueError(f"keypoints must be >= 0, got {self.keypoints}")
         if self.num_steps < 1 or self.horizon < 1:
             raise ValueError("num_steps and horizon must be >= 1")
 
@@ -67,6 +72,8 @@ class PolicyConfig:
 
 _CONFIGS: dict[str, PolicyConfig] = {
     "cpu-small": PolicyConfig(),
+    # cpu-small with 32 spatial-softmax keypoints per camera (one more prefix token each; ~1 % more compute)
+    "cpu-small-kp": PolicyConfig(name="cpu-small-kp", keypoints=32),
     "gpu-base": PolicyConfig(
         name="gpu-base", input_hw=(224, 288), cnn_channels=(32, 64, 128, 256, 384), tokens_hw=(4, 4),
         vocab_buckets=32768, max_tokens=64, width=512, depth=8, heads=8, dropout=0.1,

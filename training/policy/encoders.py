@@ -67,8 +67,20 @@ class InstructionEncoder(nn.Module):
         return self.proj(self.bag(ids_t, off_t)).unsqueeze(1)  # (B, 1, width)
 
 
+def spatial_soft_argmax(logits: torch.Tensor, temperature: torch.Tensor | float = 1.0) -> torch.Tensor:
+    """Keypoints of feature maps: (N, K, h, w) logits -> (N, K, 2) expected (x, y) under softmax(logits / T) over
+    the h*w cells, cell centres on [-1, 1] (x left to right, y top to bottom; a single cell is at 0). Differentiable:
+    the CNN learns maps that peak where the task's objects are (Levine et al. 2016; robomimic, Diffusion Policy)."""
+    n, k, h, w = logits.shape
+    p = torch.softmax(logits.flatten(2) / temperature, dim=-1).view(n, k, h, w)
+    xs = torch.linspace(-1.0, 1.0, w, device=logits.device, dtype=p.dtype) if w > 1 else p.new_zeros(1)
+    ys = torch.linspace(-1.0, 1.0, h, device=logits.device, dtype=p.dtype) if h > 1 else p.new_zeros(1)
+    return torch.stack([(p.sum(2) * xs).sum(-1), (p.sum(3) * ys).sum(-1)], dim=-1)
+
+
 class ImageEncoder(nn.Module):
-    """A small CNN shared across the cameras; each camera becomes a grid of ``tokens_hw`` tokens.
+    """A small CNN shared across the cameras; each camera becomes a grid of ``tokens_hw`` tokens (average-pooled
+    features), plus, with ``keypoints`` > 0, one token of that many spatial-softmax keypoints.
 
     Input: RGB uint8 (B, H, W, 3) per camera at any resolution; resized (bilinear, antialiased) to ``input_hw``.
     """
@@ -84,6 +96,12 @@ class ImageEncoder(nn.Module):
         self.cnn = nn.Sequential(*layers)
         n_tok = self.tokens_hw[0] * self.tokens_hw[1]
         self.proj = nn.Linear(cin, cfg.width)
+        self.keypoints = int(cfg.keypoints)
+        if self.keypoints:
+            self.kp_logits = nn.Conv2d(cin, self.keypoints, 1)
+            self.kp_log_temp = nn.Parameter(torch.zeros(()))  # learned softmax temperature, starts at 1
+            self.kp_proj = nn.Linear(2 * self.keypoints, cfg.width)
+            n_tok += 1
         self.pos = nn.Parameter(torch.randn(n_tok, cfg.width) * 0.02)
         self.cam = nn.Parameter(torch.randn(len(cfg.cameras), cfg.width) * 0.02)
 
@@ -102,8 +120,13 @@ class ImageEncoder(nn.Module):
             x = self.preprocess(torch.cat(per_camera, 0))
         else:
             x = torch.cat([self.preprocess(t) for t in per_camera], 0)
-        f = F.adaptive_avg_pool2d(self.cnn(x), self.tokens_hw)  # (n_cam*B, C, th, tw)
-        tok = self.proj(f.flatten(2).transpose(1, 2)) + self.pos  # (n_cam*B, n_tok, width)
+        feat = self.cnn(x)
+        f = F.adaptive_avg_pool2d(feat, self.tokens_hw)  # (n_cam*B, C, th, tw)
+        tok = self.proj(f.flatten(2).transpose(1, 2))  # (n_cam*B, th*tw, width)
+        if self.keypoints:
+            kp = spatial_soft_argmax(self.kp_logits(feat), self.kp_log_temp.exp())  # (n_cam*B, K, 2)
+            tok = torch.cat([tok, self.kp_proj(kp.flatten(1)).unsqueeze(1)], dim=1)
+        tok = tok + self.pos  # (n_cam*B, n_tok, width)
         tok = tok.view(n_cam, b, -1, tok.shape[-1]) + self.cam[:, None, None, :]
         return tok.permute(1, 0, 2, 3).reshape(b, -1, tok.shape[-1])
 

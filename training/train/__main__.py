@@ -14,6 +14,7 @@ import json
 import logging
 import sys
 
+from training.policy.config import config_names, get_config
 from training.train.config import get_train_config, train_config_names
 from training.train.trainer import train_stage
 from training.threads import set_torch_threads, thread_count
@@ -26,6 +27,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--data", nargs="+", required=True, help="episode stores (any sources; the mix picks)")
     p.add_argument("--out", required=True, help="run folder (created; resumed when it holds a state)")
     p.add_argument("--init", default=None, help="policy checkpoint to start from (the previous stage's)")
+    p.add_argument("--model", default=None,
+                   help="override the config's policy model (one of: " + ", ".join(config_names()) + "); not with --init")
     p.add_argument("--steps", type=int, default=None, help="override the config's steps")
     p.add_argument("--batch-size", type=int, default=None, help="override the config's global batch size")
     p.add_argument("--seed", type=int, default=None,
@@ -46,8 +49,12 @@ def parse(argv=None) -> argparse.Namespace:
         cfg = get_train_config(a.config or f"cpu-stage{a.stage}")
         if a.seed is not None and a.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {a.seed}")
+        if a.model is not None:
+            if a.init is not None:
+                raise ValueError("--model: a run started from --init keeps the init checkpoint's model")
+            get_config(a.model)  # an unknown name lists the valid ones
         changes = {k: v for k, v in (("steps", a.steps), ("batch_size", a.batch_size), ("seed", a.seed),
-                                                          ("aug_shift_px", a.aug_shift))
+                                     ("aug_shift_px", a.aug_shift), ("model", a.model))
                    if v is not None}
         if a.steps is not None and cfg.warmup_steps >= a.steps:
             changes["warmup_steps"] = a.steps // 10  # a shortened run keeps a proportionate warmup
