@@ -76,6 +76,11 @@ def test_open_box_lid_slid_by_hand_scores_the_first_subtask():
         d = r.task_diagnostics()  # what the scoring reads, as numbers: the lid open 0.18 m, the toy still in its box
         assert d["lid_opening_m"] == pytest.approx(0.18, abs=0.01) and not d["toy_touched"]
         assert d["toy_to_pad_m"] > 0.045 and d["toy_height_m"] < 0.01
+        toy = r.data.body("toy").xpos[:2]
+        pad = r.task.pad_xy(r.data)
+        assert (d["pad_x_m"], d["pad_y_m"]) == pytest.approx(tuple(pad), abs=1e-4)
+        assert (d["toy_to_pad_dx_m"], d["toy_to_pad_dy_m"]) == pytest.approx(tuple(toy - pad), abs=1e-4)
+        assert d["toy_to_pad_m"] == pytest.approx(float(np.hypot(*(toy - pad))), abs=2e-4)
 
 
 def test_pick_place_block_dropped_on_the_pad_needs_the_grasp_first():

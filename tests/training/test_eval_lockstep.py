@@ -42,7 +42,8 @@ def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_
     assert set(ep) == KEYS and ep["seed"] == 100000 and ep["steps"] == 12
     assert 0 <= ep["score"] <= 10 and isinstance(ep["success"], bool)
     assert set(ep["subtasks"]) == {"open_lid", "take_out", "place"}
-    assert set(ep["diagnostics"]) == {"lid_opening_m", "toy_to_pad_m", "toy_height_m", "toy_touched"}
+    assert set(ep["diagnostics"]) == {"lid_opening_m", "toy_to_pad_m", "toy_height_m", "toy_touched",
+                                      "toy_to_pad_dx_m", "toy_to_pad_dy_m", "pad_x_m", "pad_y_m"}
     assert a["checkpoint"] == str(ckpt) and a["policy_id"] == "tiny-untrained" and a["objects"] == "seen"
     assert a["settings"]["image_hw"] == list(CAMERA_HW) and a["settings"]["latency_ticks"] == 2
     assert chunks >= 4  # asap with a 2-tick inference: a chunk every other tick, the first ones executed

@@ -137,7 +137,13 @@ class OpenBox(Task):
 
     def diagnostics(self, model, data) -> dict[str, float | bool]:
         pos, _ = body_pose(data, "toy")
+        pad = self.pad_xy(data)
+        dx, dy = (float(v) for v in pos[:2] - pad)
         return {"lid_opening_m": round(self.lid_opening(data), 4),
-                "toy_to_pad_m": round(float(np.linalg.norm(pos[:2] - self.pad_xy(data))), 4),
+                "toy_to_pad_m": round(float(np.hypot(dx, dy)), 4),
+                # signed, in the world frame, and where the pad is: a policy that ignores the pad's position leaves
+                # the toy where the pads are on average, so dx, dy then track -pad_x, -pad_y
+                "toy_to_pad_dx_m": round(dx, 4), "toy_to_pad_dy_m": round(dy, 4),
+                "pad_x_m": round(float(pad[0]), 4), "pad_y_m": round(float(pad[1]), 4),
                 "toy_height_m": round(float(pos[2] - TOY_HALF[2]), 4),
                 "toy_touched": bool(self.robot_touches(data, self._toy_geom))}
