@@ -83,6 +83,24 @@ def test_nothing_fires_on_success_and_a_failure_is_sticky_until_reset():
     assert det.failure is None and det.update(sample(31)) is None
 
 
+def box_sample(step, done=(), held=None) -> TaskSample:
+    names = ("open_lid", "take_out", "place")
+    return TaskSample(step, 4 * ("open_lid" in done), False, {n: n in done for n in names}, held)
+
+
+def test_touching_the_object_before_the_earlier_subtask_is_out_of_order():
+    det = lambda **kw: detector(hold_subtask="take_out", stall_s=100.0, **kw)  # noqa: E731
+    seq = [box_sample(k, held=False) for k in range(6)] + [box_sample(6, held=True)]
+    step, f = run(det(), seq)  # the lid not open yet, the toy touched: at once, no confirmation wait
+    assert (step, f.reason) == (6, "out_of_order") and "before open_lid" in f.detail
+    after = [box_sample(k, held=False) for k in range(4)] + [box_sample(k, ("open_lid",), held=True)
+                                                               for k in range(4, 12)]
+    assert run(det(), after) is None  # the lid open first: a grasp in its turn
+    assert run(det(), [box_sample(k, held=None) for k in range(10)]) is None  # hold state unknown
+    assert run(det(rules=("stalled", "dropped", "timeout")), seq) is None
+    assert run(detector(stall_s=100.0), [sample(k, held=True) for k in range(10)]) is None  # first subtask: inert
+
+
 def test_rules_select_what_may_fire():
     assert run(detector(max_steps=30, rules=("timeout",)), [sample(k) for k in range(40)])[1].reason == "timeout"
 

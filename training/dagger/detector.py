@@ -8,6 +8,9 @@ step, so a stream that skips ticks works too) and fires once with a ``Failure`` 
 - ``dropped``: the task's object was grasped (the subtask whose condition needs it held has latched, or the
   object was seen held for ``grasp_confirm_s``), the next subtask is not done, and the object has not been held
   for ``drop_s`` (it fell, or it was let go somewhere that is not the goal);
+- ``out_of_order``: the robot touches the task's object while a subtask ordered before ``hold_subtask`` has not
+  latched (open_box: the right hand reaches the toy while the lid is not open yet -- traced, a policy that knocked
+  the toy about inside a half-open box and then carried nothing to the pad; the expert never touches it early);
 - ``timeout``: ``timeout_fraction`` of the task's ``max_steps`` have passed without success.
 
 Nothing fires after success. ``DETECTOR_CONFIGS`` holds per-task defaults; ``detector_config(task)`` lists the
@@ -21,7 +24,7 @@ from typing import Mapping
 
 from shared.action_layout import CONTROL_DT
 
-REASONS = ("stalled", "dropped", "timeout")
+REASONS = ("stalled", "dropped", "out_of_order", "timeout")
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,9 @@ class FailureDetector:
             held_ago = (s.step - self._last_held) * c.dt
             return self._fire("dropped", s, f"the object has not been held for {held_ago:.2f} s after the grasp "
                                             f"(score {s.score})")
+        early = self._not_yet_done(s) if "out_of_order" in rules and s.held else []
+        if early:
+            return self._fire("out_of_order", s, f"the object touched before {', '.join(early)} (score {s.score})")
         if "stalled" in rules and (s.step - self._progress_step) * c.dt >= c.stall_s:
             return self._fire("stalled", s, f"score {s.score} unchanged since step {self._progress_step} "
                                             f"({(s.step - self._progress_step) * c.dt:.2f} s >= {c.stall_s} s)")
@@ -141,6 +147,13 @@ class FailureDetector:
             self._grasped = True
         if self._grasped and (s.held or self._last_held is None):
             self._last_held = s.step
+
+    def _not_yet_done(self, s: TaskSample) -> list[str]:
+        """The subtasks ordered before the hold subtask that have not latched (none without a hold subtask)."""
+        names = list(s.subtasks)
+        if self.config.hold_subtask not in names:
+            return []
+        return [n for n in names[:names.index(self.config.hold_subtask)] if not s.subtasks[n]]
 
     def _dropped(self, s: TaskSample) -> bool:
         c = self.config
