@@ -148,19 +148,23 @@ class FailureDetector:
         if self._grasped and (s.held or self._last_held is None):
             self._last_held = s.step
 
-    def _not_yet_done(self, s: TaskSample) -> list[str]:
-        """The subtasks ordered before the hold subtask that have not latched (none without a hold subtask)."""
+    def _around_hold(self, s: TaskSample) -> tuple[list[str], list[str]]:
+        """The subtasks ordered before and after the hold subtask (both empty when it is not among them)."""
         names = list(s.subtasks)
         if self.config.hold_subtask not in names:
-            return []
-        return [n for n in names[:names.index(self.config.hold_subtask)] if not s.subtasks[n]]
+            return [], []
+        i = names.index(self.config.hold_subtask)
+        return names[:i], names[i + 1:]
+
+    def _not_yet_done(self, s: TaskSample) -> list[str]:
+        """The subtasks ordered before the hold subtask that have not latched."""
+        return [n for n in self._around_hold(s)[0] if not s.subtasks[n]]
 
     def _dropped(self, s: TaskSample) -> bool:
         c = self.config
         if not self._grasped or s.held is None or s.held or c.hold_subtask is None:
             return False
-        names = list(s.subtasks)
-        later = names[names.index(c.hold_subtask) + 1:] if c.hold_subtask in names else []
+        later = self._around_hold(s)[1]
         if later and all(s.subtasks[n] for n in later):
             return False  # placed: letting go was the point
         return (s.step - self._last_held) * c.dt >= c.drop_s

@@ -30,7 +30,7 @@ class PolicyConfig:
     cnn_channels: tuple[int, ...] = (16, 32, 64, 96)
     tokens_hw: tuple[int, int] = (2, 2)  # prefix tokens per camera = tokens_hw[0] * tokens_hw[1]
     # > 0: also one token per camera of this many spatial-softmax keypoints (expected image x, y of learned feature
-    # maps): average-pooled tokens keep little of *where* things are (the pad), keypoints keep it exactly
+    # maps): average-pooled tokens keep little of *where* things are (the pad), keypoints keep it as coordinates
     keypoints: int = 0
     # instruction: hashed word uni/bi-grams -> EmbeddingBag, trained with the policy (no external weights)
     vocab_buckets: int = 4096
@@ -72,7 +72,7 @@ class PolicyConfig:
 
 _CONFIGS: dict[str, PolicyConfig] = {
     "cpu-small": PolicyConfig(),
-    # cpu-small with 32 spatial-softmax keypoints per camera (one more prefix token each; ~1 % more compute)
+    # cpu-small with 32 spatial-softmax keypoints per camera (one more prefix token each; +0.9 % parameters)
     "cpu-small-kp": PolicyConfig(name="cpu-small-kp", keypoints=32),
     "gpu-base": PolicyConfig(
         name="gpu-base", input_hw=(224, 288), cnn_channels=(32, 64, 128, 256, 384), tokens_hw=(4, 4),
