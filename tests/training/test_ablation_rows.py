@@ -19,7 +19,8 @@ def _row_run(out, row, stage2_done):
 
 
 def test_row_folders():
-    assert [slug(r) for r in ROWS] == ["r", "r_dagger", "g", "ht_raw_ego", "ht_aligned", "hb_full"]
+    assert [slug(r) for r in ROWS] == ["r", "r_dagger", "g", "ht_raw_ego", "ht_aligned", "hb_full",
+                                       "r_hb_stage_1"]
 
 
 def test_only_a_finished_stage_is_shared_and_only_within_a_recipe(tmp_path):
@@ -38,6 +39,25 @@ def test_only_a_finished_stage_is_shared_and_only_within_a_recipe(tmp_path):
     half.mkdir()
     _share(tmp_path / "b", "R + DAgger", half, logs.append)
     assert not (half / "stage2").exists()
+
+
+def test_stage_one_is_shared_by_every_row_that_has_one_and_stage_two_only_within_a_recipe(tmp_path):
+    logs: list[str] = []
+    full = tmp_path / "hb_full"
+    for stage in ("stage1", "stage2"):
+        (full / stage).mkdir(parents=True)
+        (full / stage / "policy.safetensors").write_bytes(stage.encode())
+    (full / "pipeline.json").write_text(json.dumps({"steps": {"stage1": {"done": True}, "stage2": {"done": True}}}))
+    side = tmp_path / "r_hb_stage_1"
+    side.mkdir()
+    _share(tmp_path, "R + HB stage 1", side, logs.append)
+    assert (side / "stage1" / "policy.safetensors").read_bytes() == b"stage1"
+    assert not (side / "stage2").exists()  # its stage 2 is on R only: another recipe
+    assert logs == ["ablation: R + HB stage 1: stage1 copied from + HB (full) (the same recipe)"]
+    plain = tmp_path / "r"
+    plain.mkdir()
+    _share(tmp_path, "R", plain, logs.append)  # no stage 1 in R: nothing copied
+    assert not any(plain.iterdir())
 
 
 def test_a_row_that_stops_ends_the_call_and_earlier_rows_stay_in_the_table(tmp_path, monkeypatch):
@@ -95,3 +115,23 @@ def test_the_table_gives_intervals_and_paired_tests_from_each_rows_episodes(tmp_
     # Wilson 95 %: 3/20 -> 5.2-36.0 %, 9/20 -> 25.8-65.8 %
     assert "| R | 15 % | 5–36 % | 4.90 | 20 | — | — |" in md
     assert "| + G | 45 % | 26–66 % | 6.70 | 20 | 0.07 (7/1) | 0.07 (7/1) |" in md
+
+
+def test_the_side_row_is_tested_against_r_not_the_row_above(tmp_path, monkeypatch):
+    # R solves seeds 0-2, + G seeds 0-9 (7 more), the side row seeds 0-3 (1 more than R, 6 fewer than + G)
+    wins = {"r": [i < 3 for i in range(20)], "g": [i < 10 for i in range(20)],
+            "r_hb_stage_1": [i < 4 for i in range(20)]}
+
+    def fake_pipeline(cfg, task, data_root, run, **kw):
+        _eval_json(run, wins[run.name])
+        k = sum(wins[run.name])
+        return {"steps": {"eval": {"wall_s": 1.0, "success_rate": k / 20, "mean_score": 4 + 6 * k / 20,
+                                   "episodes_n": 20, "evaluator": "lockstep"}}, "done": True}
+
+    monkeypatch.setattr(ablation, "run_pipeline", fake_pipeline)
+    run_ablation(get_pipeline_config("test"), "open_box", tmp_path / "data", tmp_path,
+                 rows=["R", "+ G", "R + HB stage 1"], log=lambda _: None)
+    md = (tmp_path / "ablation.md").read_text()
+    # against R: 1 seed only the side row solved, none only R -> McNemar p = 1.0 (not + G's 6/0, p = 0.03)
+    assert "| R + HB stage 1 | 20 % | 8–42 % | 5.20 | 20 | 1.00 (1/0) | 1.00 (1/0) |" in md
+    assert "side row, tested against R" in md

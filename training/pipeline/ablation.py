@@ -8,8 +8,11 @@ above, with the same robot demonstrations (one R store), the same stage configs 
     + HT raw ego      -              HT (raw ego), G, R         yes      R + recoveries
     + HT aligned      -              HT (GeoFormer), G, R       yes      R + recoveries
     + HB (full)       yes            HT (GeoFormer), G, R       yes      R + recoveries
+    R + HB stage 1    yes            R                          -        R
 
-Rows with the same stage-1 / stage-2 recipe share those runs (copied, not retrained). Writes ``ablation.json`` and
+The last row is a side row, compared with R (its "row above"): broad ego pretraining and the robot demos only, the
+paper's "Human-to-Robot learning only" row. Rows with the same stage-1 / stage-2 recipe share those runs (copied,
+not retrained), and every row with stage 1 shares it (it depends on HB and the config only). Writes ``ablation.json`` and
 ``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared runs included); rows
 run by earlier calls into the same folder (same task and config) stay in the table, so the rows can be run one at
 a time over several working periods.
@@ -35,6 +38,7 @@ ROWS: dict[str, dict] = {
     "+ HT raw ego": {"stage1": False, "stage2": ("HT", "G", "R"), "dagger": True},
     "+ HT aligned": {"stage1": False, "stage2": ("HT_aligned", "G", "R"), "dagger": True},
     "+ HB (full)": {"stage1": True, "stage2": ("HT_aligned", "G", "R"), "dagger": True},
+    "R + HB stage 1": {"stage1": True, "stage2": ("R",), "dagger": False, "adds_to": "R"},
 }
 
 
@@ -61,15 +65,18 @@ def _finished_stages(run: Path) -> set[str]:
 
 def _share(out: Path, row: str, run: Path, log: Callable[[str], None]) -> None:
     """Copy the finished stage-1 / stage-2 runs of another row of this folder with the same recipe (skipped by
-    resume afterwards); an unfinished one is never copied (the row trains its own)."""
+    resume afterwards): stage 1 from any row that has one, stage 2 from a row with the same stage 1 and stage-2
+    sources; an unfinished one is never copied (the row trains its own)."""
     spec = ROWS[row]
     for other, o in ROWS.items():
-        if other == row or (o["stage1"], tuple(o["stage2"])) != (spec["stage1"], tuple(spec["stage2"])):
+        if other == row:
             continue
+        same = {"stage1": spec["stage1"] and o["stage1"],
+                "stage2": (o["stage1"], tuple(o["stage2"])) == (spec["stage1"], tuple(spec["stage2"]))}
         src = out / slug(other)
         finished = _finished_stages(src)
         for stage in ("stage1", "stage2"):
-            if stage in finished and (src / stage).is_dir() and not (run / stage).exists():
+            if same[stage] and stage in finished and (src / stage).is_dir() and not (run / stage).exists():
                 shutil.copytree(src / stage, run / stage)
                 log(f"ablation: {row}: {stage} copied from {other} (the same recipe)")
 
@@ -163,7 +170,10 @@ def markdown(report: dict) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     rows = report["rows"]
     base = next((r for r in rows if r["row"] == "R"), None)
+    by_name = {r["row"]: r for r in rows}
     for i, r in enumerate(rows):
+        adds_to = ROWS[r["row"]].get("adds_to")
+        above = by_name.get(adds_to) if adds_to else (rows[i - 1] if i else None)
         succ = "—" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} %"
         score = "—" if r["mean_score"] is None else f"{r['mean_score']:.2f}"
         ci = "—"
@@ -171,8 +181,11 @@ def markdown(report: dict) -> str:
             lo, hi = wilson_interval(round(r["success_rate"] * r["episodes"]), r["episodes"])
             ci = f"{100 * lo:.0f}–{100 * hi:.0f} %"
         lines.append(f"| {r['row']} | {succ} | {ci} | {score} | {r['episodes'] or '—'} | "
-                     f"{_vs(rows[i - 1] if i else None, r)} | {_vs(base if r is not base else None, r)} | "
+                     f"{_vs(above, r)} | {_vs(base if r is not base else None, r)} | "
                      f"{r['evaluator'] or '—'} | {r['wall_s']:.0f} |")
+    if "R + HB stage 1" in by_name:
+        lines += ["", "R + HB stage 1 is a side row, tested against R: broad ego pretraining, then the robot demos "
+                  "only (the paper's Human-to-Robot learning only)."]
     lines += ["", "Rows share their stage-1/stage-2 runs where the recipe is the same; compute counts them in each row.",
               "p: McNemar's exact test on the seeds both rows ran (the same scenes), with (seeds only this row "
               "solved / only the other did); 95 % CI: Wilson interval of the success rate."]
