@@ -6,6 +6,9 @@
 
 Each line is one function (``ema``, ``slerp``, ``limit_translation``, ``limit_rotation``); ``PoseFilter`` chains
 them with its state for one side. The first sample after a reset passes through unfiltered (nothing to lag behind).
+
+``HandFilter``: the paper's "light low-pass filtering suppresses sensing noise in the hand commands" (Sec. III-D) —
+the same EMA on each side's retargeted hand command, ``alpha_hand`` (by default the wrist's time constant).
 """
 
 from __future__ import annotations
@@ -60,12 +63,13 @@ class FilterParams:
 
     alpha_x: float = 0.35
     alpha_q: float = 0.35
+    alpha_hand: float = 0.35  # EMA on the retargeted hand command (1: unfiltered)
     v_max: float = 0.8  # m/s
     omega_max: float = 3.0  # rad/s
     dt: float = 1.0 / 90.0  # s, the operator-input interval
 
     def __post_init__(self):
-        for name in ("alpha_x", "alpha_q"):
+        for name in ("alpha_x", "alpha_q", "alpha_hand"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}: must be in (0, 1], got {getattr(self, name)}")
         for name in ("v_max", "omega_max", "dt"):
@@ -104,3 +108,21 @@ class PoseFilter:
         q, lim_q = limit_rotation(self._q, slerp(self._q, q_c, p.alpha_q), p.omega_max * p.dt)
         self._x, self._q = x, q
         return Filtered(x.copy(), q.copy(), lim_x, lim_q)
+
+
+class HandFilter:
+    """The EMA of eq. (22)'s position line on one side's hand command (6 channels): ``step(h) -> h^f``;
+    ``reset(h)`` restarts it at ``h`` (None: the next sample passes through)."""
+
+    def __init__(self, alpha: float = FilterParams.alpha_hand):
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"alpha_hand: must be in (0, 1], got {alpha}")
+        self.alpha = float(alpha)
+        self._h: np.ndarray | None = None
+
+    def reset(self, h=None) -> None:
+        self._h = None if h is None else np.array(h, float)
+
+    def step(self, h) -> np.ndarray:
+        self._h = np.array(h, float) if self._h is None else ema(self._h, h, self.alpha)
+        return self._h.copy()

@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from services.teleop.anchored import Anchor
 from services.teleop.calibration import corrected_wrist
-from services.teleop.filters import FilterParams, Filtered, PoseFilter
+from services.teleop.filters import FilterParams, Filtered, HandFilter, PoseFilter
 from services.teleop.hand import HandCalibration, hand_retarget
 from services.teleop.ik import DualArmIK, DualIKResult, IKConfig
 from services.teleop.poses import SideInput, check_rotation, check_vector
@@ -77,6 +77,7 @@ class Retargeter:
         self.config = config
         self.ik = ik or DualArmIK(config.ik)
         self.filters = {side: PoseFilter(config.filter) for side in al.SIDES}
+        self.hand_filters = {side: HandFilter(config.filter.alpha_hand) for side in al.SIDES}
         self.pivots = {side: np.zeros(3) for side in al.SIDES}
         for side, rho in (pivots or {}).items():
             self.set_pivot(side, rho)
@@ -130,6 +131,8 @@ class Retargeter:
         q = al.clip(q)
         self.ik.reset(q)  # the anchor's posture is the one preferred near singular configurations
         hands = {s: hand_retarget(sides[s].fingers, self.config.hands[s]) for s in al.SIDES}
+        for s in al.SIDES:
+            self.hand_filters[s].reset(hands[s])  # the anchor's hand signal is the filter's state
         self.anchor = Anchor(
             command=q,
             source={s: pin.SE3(filtered[s].rotation, filtered[s].position) for s in al.SIDES},
@@ -150,7 +153,8 @@ class Retargeter:
         for s in al.SIDES:
             if filtered[s] is None:
                 continue  # untracked: the hand holds too
-            h = hands[s] if hands is not None else hand_retarget(sides[s].fingers, c.hands[s])
+            h = hands[s] if hands is not None else self.hand_filters[s].step(hand_retarget(sides[s].fingers,
+                                                                                           c.hands[s]))
             action[HAND_SLICE[s]] = a.hand_command(s, h)
         self._last = action
         return Step(action.copy(), ik, targets, filtered)

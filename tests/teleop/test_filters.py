@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from services.teleop.filters import FilterParams, PoseFilter, ema, limit_rotation, limit_translation, slerp
+from services.teleop.filters import FilterParams, HandFilter, PoseFilter, ema, limit_rotation, limit_translation, slerp
 from services.teleop.poses import rotation_angle
 
 
@@ -82,3 +82,15 @@ def test_eq22_parameters_are_checked():
         FilterParams(alpha_x=0.0)
     with pytest.raises(ValueError, match="omega_max"):
         FilterParams(omega_max=-1.0)
+
+
+def test_hand_filter_by_hand_and_its_bad_coefficient():
+    f = HandFilter(0.25)
+    np.testing.assert_array_equal(f.step([0.4] * 6), [0.4] * 6)  # the first sample passes through
+    np.testing.assert_allclose(f.step([0.8] * 6), [0.5] * 6)  # 0.25 * 0.8 + 0.75 * 0.4
+    f.reset([0.0] * 6)
+    np.testing.assert_allclose(f.step([1.0] * 6), [0.25] * 6)  # restarted at the given command
+    with pytest.raises(ValueError, match="alpha_hand"):
+        HandFilter(0.0)
+    with pytest.raises(ValueError, match="alpha_hand"):
+        FilterParams(alpha_hand=1.5)

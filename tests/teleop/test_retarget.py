@@ -76,11 +76,31 @@ def test_an_untracked_side_holds_then_reacquires_rate_limited():
     np.testing.assert_array_equal(lost.action[al.LEFT_ARM], first.action[al.LEFT_ARM])
     np.testing.assert_array_equal(lost.action[al.LEFT_HAND], first.action[al.LEFT_HAND])
     assert lost.ik.arms["left"].held and lost.filtered["left"] is None
-    np.testing.assert_allclose(lost.action[al.RIGHT_HAND], [0.9] * 6)  # the tracked side keeps going
+    # the tracked side keeps going, its hand command low-pass filtered: 0.35 * 0.9 + 0.65 * 0.3 = 0.51
+    np.testing.assert_allclose(lost.action[al.RIGHT_HAND], [0.51] * 6)
     prev = r.filters["left"]._x.copy()
     back = r.step(wrist_turn(shift=np.array([0.1, 0.0, 0.0])))  # 10 cm away when tracking returns
     step = np.linalg.norm(back.filtered["left"].position - prev)
     assert back.filtered["left"].translation_limited and step == pytest.approx(params.v_max * params.dt)
+
+
+def test_hand_commands_are_low_pass_filtered_from_the_anchor():
+    """Sec. III-D's light low-pass on the hand commands: the EMA of eq. (22) with alpha_hand (0.35 at 90 Hz)."""
+    r = Retargeter(pivots={s: RHO for s in al.SIDES})
+    assert r.start(q_robot(), wrist_turn(fingers=0.3)).action[al.LEFT_HAND] == pytest.approx([0.3] * 6)
+    # 0.35 * 0.9 + 0.65 * 0.3 = 0.51, then 0.35 * 0.9 + 0.65 * 0.51 = 0.6465
+    assert r.step(wrist_turn(fingers=0.9)).action[al.LEFT_HAND] == pytest.approx([0.51] * 6)
+    assert r.step(wrist_turn(fingers=0.9)).action[al.LEFT_HAND] == pytest.approx([0.6465] * 6)
+    unfiltered = Retargeter(RetargetConfig(filter=FilterParams(alpha_hand=1.0)))
+    unfiltered.start(q_robot(), wrist_turn(fingers=0.3))
+    assert unfiltered.step(wrist_turn(fingers=0.9)).action[al.RIGHT_HAND] == pytest.approx([0.9] * 6)
+    # takeover: the robot's hand command exactly, then the change of the operator's signal, filtered
+    q = q_robot()
+    q[al.LEFT_HAND] = 0.5
+    held = r.take_over(q, wrist_turn(fingers=0.2))
+    np.testing.assert_array_equal(held.action[al.LEFT_HAND], q[al.LEFT_HAND])
+    # anchored: 0.5 + (h_f - 0.2), h_f = 0.35 * 0.6 + 0.65 * 0.2 = 0.34 -> 0.64
+    assert r.step(wrist_turn(fingers=0.6)).action[al.LEFT_HAND] == pytest.approx([0.64] * 6)
 
 
 def test_operator_input_messages_feed_the_retargeter():

@@ -12,10 +12,10 @@ above, with the same robot demonstrations (one R store), the same stage configs 
 
 The last row is a side row, compared with R (its "row above"): broad ego pretraining and the robot demos only, the
 paper's "Human-to-Robot learning only" row. Rows with the same stage-1 / stage-2 recipe share those runs (copied,
-not retrained), and every row with stage 1 shares it (it depends on HB and the config only). Writes ``ablation.json`` and
-``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared runs included); rows
-run by earlier calls into the same folder (same task and config) stay in the table, so the rows can be run one at
-a time over several working periods.
+not retrained), and every row with stage 1 shares it (it depends on HB and the config only). Writes
+``ablation.json`` and ``ablation.md`` (success, score, which evaluator, and the wall seconds each row took, shared
+runs included); rows run by earlier calls into the same folder (same task and config) stay in the table, so the
+rows can be run one at a time over several working periods.
 """
 
 from __future__ import annotations

@@ -67,9 +67,11 @@ def retargeter_for(recording: HumanRecording, hz: float = HZ, posture: dict | No
 
 def filter_at(dt: float, base: FilterParams = FilterParams()) -> FilterParams:
     """The teleop filter (paper eq. (22), tuned at ``base.dt``) at another sample interval with the same time
-    constant: alpha' = 1 - (1 - alpha)^(dt / base.dt) (an EMA of 0.35 at 90 Hz is 0.73 at 30 Hz)."""
+    constants: alpha' = 1 - (1 - alpha)^(dt / base.dt) (an EMA of 0.35 at 90 Hz is 0.73 at 30 Hz), the hand
+    command's EMA included."""
     k = dt / base.dt
-    return dataclasses.replace(base, alpha_x=1 - (1 - base.alpha_x) ** k, alpha_q=1 - (1 - base.alpha_q) ** k, dt=dt)
+    return dataclasses.replace(base, alpha_x=1 - (1 - base.alpha_x) ** k, alpha_q=1 - (1 - base.alpha_q) ** k,
+                               alpha_hand=1 - (1 - base.alpha_hand) ** k, dt=dt)
 
 
 def retarget_timeline(recording: HumanRecording, hz: float = HZ, retargeter: Retargeter | None = None
