@@ -51,10 +51,12 @@ def run_loop(expert, config_name: str, seed: int = 0):
 
 def test_the_clean_operator_reproduces_the_expert_commands(expert):
     """Tolerance: the palm within 1 cm on average and 4 cm at worst of the expert's palm at the same time, the
-    arm joints within 0.05 rad on average, the hands within 0.03 (exact but on a bridged tick). What remains is
-    the paper eq. (22) filter's lag (~2 samples at 90 Hz) and its 0.8 m/s / 3 rad/s limits where the expert
-    moves faster (its free-space moves turn joint 6 at up to 3.3 rad/s). Measured: right palm 5.6 mm mean,
-    2.6 cm max; joints 0.026 rad mean; hands 0.025 max (the left arm stays still: exact)."""
+    arm joints within 0.05 rad on average, the hands within 0.07. What remains is the paper eq. (22) filter's lag
+    (~2 samples at 90 Hz) and its 0.8 m/s / 3 rad/s limits where the expert moves faster (its free-space moves
+    turn joint 6 at up to 3.3 rad/s); on the hands the low-pass's lag at the expert's 2 /s, by hand
+    (1 - 0.35) / 0.35 samples x 11.1 ms x 2 /s = 0.041, plus one bridged tick (0.022). Measured: right palm 5.6 mm
+    mean, 2.6 cm max; joints 0.026 rad mean; hands 0.062 max (0.025 without the hand low-pass; the left arm stays
+    still: exact)."""
     times, actions, states, hygiene, _ = run_loop(expert, "clean")
     # bridging: a tick that falls just before its packet (the 90 Hz tick and the 90 Hz input beat) holds one tick
     assert set(states) <= {"waiting", "live", "bridging"} and hygiene.stats()["accepted"] == hygiene.stats()["offered"]
@@ -70,7 +72,7 @@ def test_the_clean_operator_reproduces_the_expert_commands(expert):
         err = np.linalg.norm(palm - want, axis=1)
         assert err.mean() < 0.01 and err.max() < 0.04, (side, err.mean(), err.max())
         assert np.abs(got[:, arm] - ref[:, arm]).mean() < 0.05, side
-        assert np.abs(got[:, hand] - ref[:, hand]).max() < 0.03, side  # one held tick at 2 /s: 0.022
+        assert np.abs(got[:, hand] - ref[:, hand]).max() < 0.07, side  # filter lag 0.041 + a held tick 0.022
 
 
 def test_a_realistic_operator_reordered_packets_are_rejected_and_every_lost_seq_is_counted(expert):
