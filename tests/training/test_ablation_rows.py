@@ -97,9 +97,8 @@ def _eval_json(run, successes):
     (run / "eval" / "eval.json").write_text(json.dumps({"episodes": episodes}))
 
 
-def test_the_table_gives_intervals_and_paired_tests_from_each_rows_episodes(tmp_path, monkeypatch):
-    # R solves seeds 0-2, + G seeds 0, 1 and 3-9: + G alone solved 7, R alone 1 -> McNemar p = 2 * 9 / 256 = 0.0703
-    wins = {"r": [i < 3 for i in range(20)], "g": [i != 2 and i < 10 for i in range(20)]}
+def _pipeline_that_solves(wins: dict[str, list[bool]]):
+    """A stand-in for run_pipeline whose row ``run.name`` solves the seeds ``wins[run.name]`` marks."""
 
     def fake_pipeline(cfg, task, data_root, run, **kw):
         _eval_json(run, wins[run.name])
@@ -107,7 +106,14 @@ def test_the_table_gives_intervals_and_paired_tests_from_each_rows_episodes(tmp_
         return {"steps": {"eval": {"wall_s": 1.0, "success_rate": k / 20, "mean_score": 4 + 6 * k / 20,
                                    "episodes_n": 20, "evaluator": "lockstep"}}, "done": True}
 
-    monkeypatch.setattr(ablation, "run_pipeline", fake_pipeline)
+    return fake_pipeline
+
+
+def test_the_table_gives_intervals_and_paired_tests_from_each_rows_episodes(tmp_path, monkeypatch):
+    # R solves seeds 0-2, + G seeds 0, 1 and 3-9: + G alone solved 7, R alone 1 -> McNemar p = 2 * 9 / 256 = 0.0703
+    wins = {"r": [i < 3 for i in range(20)], "g": [i != 2 and i < 10 for i in range(20)]}
+
+    monkeypatch.setattr(ablation, "run_pipeline", _pipeline_that_solves(wins))
     report = run_ablation(get_pipeline_config("test"), "open_box", tmp_path / "data", tmp_path, rows=["R", "+ G"],
                           log=lambda _: None)
     assert [len(r["outcomes"]) for r in report["rows"]] == [20, 20]
@@ -122,13 +128,7 @@ def test_the_side_row_is_tested_against_r_not_the_row_above(tmp_path, monkeypatc
     wins = {"r": [i < 3 for i in range(20)], "g": [i < 10 for i in range(20)],
             "r_hb_stage_1": [i < 4 for i in range(20)]}
 
-    def fake_pipeline(cfg, task, data_root, run, **kw):
-        _eval_json(run, wins[run.name])
-        k = sum(wins[run.name])
-        return {"steps": {"eval": {"wall_s": 1.0, "success_rate": k / 20, "mean_score": 4 + 6 * k / 20,
-                                   "episodes_n": 20, "evaluator": "lockstep"}}, "done": True}
-
-    monkeypatch.setattr(ablation, "run_pipeline", fake_pipeline)
+    monkeypatch.setattr(ablation, "run_pipeline", _pipeline_that_solves(wins))
     run_ablation(get_pipeline_config("test"), "open_box", tmp_path / "data", tmp_path,
                  rows=["R", "+ G", "R + HB stage 1"], log=lambda _: None)
     md = (tmp_path / "ablation.md").read_text()
