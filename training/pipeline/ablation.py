@@ -183,9 +183,9 @@ def markdown(report: dict) -> str:
         lines.append(f"| {r['row']} | {succ} | {ci} | {score} | {r['episodes'] or '—'} | "
                      f"{_vs(above, r)} | {_vs(base if r is not base else None, r)} | "
                      f"{r['evaluator'] or '—'} | {r['wall_s']:.0f} |")
-    if "R + HB stage 1" in by_name:
-        lines += ["", "R + HB stage 1 is a side row, tested against R: broad ego pretraining, then the robot demos "
-                  "only (the paper's Human-to-Robot learning only)."]
+    side = [f"{name} is a side row, tested against {ROWS[name]['adds_to']} (not the row above it)."
+            for name in by_name if ROWS[name].get("adds_to")]
+    lines += ["", *side] if side else []
     lines += ["", "Rows share their stage-1/stage-2 runs where the recipe is the same; compute counts them in each row.",
               "p: McNemar's exact test on the seeds both rows ran (the same scenes), with (seeds only this row "
               "solved / only the other did); 95 % CI: Wilson interval of the success rate."]
