@@ -123,7 +123,7 @@ def test_status_dicts_are_read_and_a_missing_field_is_named():
 
 
 
-@pytest.mark.parametrize("task, seeds", [("pick_place", (200003,)), ("open_box", (200004,))])
+@pytest.mark.parametrize("task, seeds", [("pick_place", (200003,)), ("open_box", (200004, 200009))])
 def test_the_task_defaults_do_not_fire_on_the_scripted_expert(task, seeds):
     """A demonstrator doing the task is no failure: the slowest seeds measured (the longest wait between subtask
     latches, 4.7 s / 6.9 s with operator variation) run to success without the default detector firing."""
@@ -145,3 +145,83 @@ def test_the_task_defaults_do_not_fire_on_the_scripted_expert(task, seeds):
                 if sample.success:
                     break
             assert sample.success, f"{task} seed {seed}: the expert did not succeed"
+
+
+def gap_sample(step, gap) -> TaskSample:
+    return TaskSample(step, 0, False, {n: False for n in SUB}, None, gap)
+
+
+def test_an_arm_short_of_its_command_for_blocked_s_is_blocked_and_a_dip_restarts_the_clock():
+    det = lambda: detector(stall_s=100.0, blocked_m=0.06, blocked_s=0.5)  # noqa: E731
+    step, f = run(det(), [gap_sample(k, 0.07 if k >= 5 else 0.01) for k in range(30)])
+    assert (step, f.reason) == (10, "blocked") and "since step 5" in f.detail  # 0.5 s at 0.1 s per step
+    dip = [gap_sample(k, 0.05 if k == 8 else (0.07 if k >= 5 else 0.0)) for k in range(30)]
+    assert run(det(), dip)[0] == 14  # over again from step 9
+    assert run(det(), [gap_sample(k, 0.06) for k in range(30)]) is None  # at the threshold: not beyond it
+    assert run(det(), [gap_sample(k, None) for k in range(30)]) is None  # no gap known: the rule is inert
+    assert run(detector(stall_s=100.0, rules=("stalled",)), [gap_sample(k, 1.0) for k in range(30)]) is None
+
+
+def test_status_arm_gap_is_read_and_validated():
+    base = {"step": 3, "score": 0, "success": False, "subtasks": {}}
+    assert TaskSample.from_status({**base, "arm_gap_m": 0.125}).arm_gap_m == 0.125
+    assert TaskSample.from_status(base, arm_gap_m=0.5).arm_gap_m == 0.5
+    assert TaskSample.from_status(base).arm_gap_m is None
+    for bad in (-0.1, "far", True, float("nan")):
+        with pytest.raises(ValueError, match="status.arm_gap_m"):
+            TaskSample.from_status({**base, "arm_gap_m": bad})
+    with pytest.raises(ValueError, match="blocked_m"):
+        DetectorConfig(blocked_m=0)
+
+
+def test_arm_gap_is_the_palm_chord_of_a_base_rotation_on_the_arm_that_moved():
+    """Turning joint 1 (a vertical axis) by theta moves the palm on a circle of radius r about that axis:
+    the gap is the chord 2 r sin(theta / 2), whichever arm turned, and 0 with no difference."""
+    import numpy as np
+    import pinocchio as pin
+
+    from shared import action_layout as al
+    from training.dagger.scene import _palm_kinematics, arm_gap
+
+    q = al.REST.copy()
+    assert arm_gap(q, q) == 0.0
+    for side, sl in (("left", al.LEFT_ARM), ("right", al.RIGHT_ARM)):
+        kin = _palm_kinematics(side)
+        pin.forwardKinematics(kin.model, kin.data, kin.full_q(q[sl]))
+        axis_at, axis = kin.data.oMi[1].translation, kin.data.oMi[1].rotation[:, 2]
+        p = kin.fk(q[sl]).translation - axis_at
+        r = np.linalg.norm(p - axis * (p @ axis))
+        cmd = q.copy()
+        cmd[sl.start] += 0.5
+        assert arm_gap(q, cmd) == pytest.approx(2 * r * np.sin(0.25), abs=1e-9)
+    with pytest.raises(ValueError, match="q and command"):
+        arm_gap(q[:12], q)
+
+
+def test_an_arm_pushed_into_the_table_fires_blocked_and_the_same_motion_in_free_space_does_not():
+    """MuJoCo: the right shoulder ramped (at the safety layer's joint-rate scale) to 2.6 rad drives the hand into
+    the table, which holds it there: blocked; ramped to 1.2 rad it moves freely and tracks its command."""
+    import numpy as np
+
+    from services.robot_sim.config import SimConfig
+    from services.robot_sim.mujoco_robot import MujocoRobot
+    from shared import action_layout as al
+    from training.dagger.scene import task_sample
+
+    def fired(shoulder: float):
+        robot.reset("open_box", 100000)
+        target = robot.read_state().q.copy()
+        target[al.RIGHT_ARM.start + 1] = shoulder
+        det = FailureDetector(detector_config("open_box"), 900)
+        for _ in range(90):
+            last = robot.read_state().last_command
+            robot.send_joint_target(last + np.clip(target - last, -0.05, 0.05))
+            f = det.update(task_sample(robot))
+            if f is not None:
+                return f
+        return None
+
+    with MujocoRobot(SimConfig(task="open_box", render=False)) as robot:
+        assert fired(1.2) is None
+        f = fired(2.6)
+    assert f is not None and f.reason == "blocked"

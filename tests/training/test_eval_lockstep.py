@@ -43,7 +43,7 @@ def test_untrained_checkpoint_short_episode_is_well_formed_and_reproducible(tmp_
     assert 0 <= ep["score"] <= 10 and isinstance(ep["success"], bool)
     assert set(ep["subtasks"]) == {"open_lid", "take_out", "place"}
     assert set(ep["diagnostics"]) == {"lid_opening_m", "toy_to_pad_m", "toy_height_m", "toy_touched",
-                                      "toy_to_pad_dx_m", "toy_to_pad_dy_m", "pad_x_m", "pad_y_m"}
+                                      "toy_to_pad_dx_m", "toy_to_pad_dy_m", "pad_x_m", "pad_y_m", "arm_blocked_s"}
     assert a["checkpoint"] == str(ckpt) and a["policy_id"] == "tiny-untrained" and a["objects"] == "seen"
     assert a["settings"]["image_hw"] == list(CAMERA_HW) and a["settings"]["latency_ticks"] == 2
     assert chunks >= 4  # asap with a 2-tick inference: a chunk every other tick, the first ones executed
@@ -69,6 +69,22 @@ def test_cadence_and_latency(cadence, latency, want_chunks, skipped_each):
     assert len(calls) == want_chunks  # every_k 5 over 12 steps: steps 0, 5, 10; asap, 3 ticks each: 0, 3, 6, 9
     delivered = c["chunks_accepted"]  # a chunk due after the last tick is never delivered
     assert delivered >= 2 and c["chunk_steps_skipped"] == skipped_each * delivered
+
+
+def test_an_arm_driven_into_the_table_is_reported_blocked_and_one_at_rest_is_not():
+    """A policy whose chunks hold the right shoulder at 2.6 rad drives the hand into the table (the safety layer
+    ramps it there): ``arm_blocked_s`` counts the stretch it is held there; REST throughout gives 0."""
+    push = al.REST.copy()
+    push[al.RIGHT_ARM.start + 1] = 2.6
+    opts = LockstepOptions(cadence="every_k", every_k=10, max_steps=60)
+    got = {}
+    for name, target in (("rest", al.REST), ("push", push)):
+        policy = BatchPolicy(lambda batch, t=target: np.tile(t, (al.HORIZON, 1)), cameras=("top",),
+                             camera_hw=CAMERA_HW, input_hw=CAMERA_HW)
+        with LockstepEvaluator(policy, "open_box", options=opts) as ev:
+            got[name] = ev.episode(100000)["diagnostics"]["arm_blocked_s"]
+    assert got["rest"] == 0.0
+    assert 0.5 < got["push"] < 2.0  # 60 ticks = 2 s; the ramp down to the table takes some of them
 
 
 def test_bad_arguments_name_the_field():

@@ -40,11 +40,15 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--drift-rate", type=float, default=0.05, help="--policy drift: x the joint speed limit")
     p.add_argument("--render", action="store_true", help="cameras in observations and episodes (on with "
                                                           "--checkpoint: the policy looks)")
+    p.add_argument("--chunk-every", type=int, default=DaggerConfig.chunk_every,
+                   help=f"control ticks between policy chunks (default {DaggerConfig.chunk_every})")
     p.add_argument("--device", default="auto")
     p.add_argument("--work", help="--loop processes: keep the services' logs, plans and teleop recordings here")
     a = p.parse_args(argv)
     if a.episodes < 1:
         p.error(f"--episodes: must be >= 1, got {a.episodes}")
+    if a.chunk_every < 1:
+        p.error(f"--chunk-every: must be >= 1, got {a.chunk_every}")
     return a
 
 
@@ -58,7 +62,7 @@ def progress(result: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     a = parse(argv)
     cfg = DaggerConfig(keep_failed=a.keep_failed, render=a.render or a.checkpoint is not None,
-                       policy_device=a.device)
+                       policy_device=a.device, chunk_every=a.chunk_every)
     cfg = cfg.with_(operator=replace(cfg.operator, synthetic=a.operator))
     policy = a.checkpoint if a.checkpoint else (hold_policy if a.policy == "hold" else drift_policy(a.drift_rate))
     seeds = range(a.seed_base, a.seed_base + a.episodes)

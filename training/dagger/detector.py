@@ -11,6 +11,12 @@ step, so a stream that skips ticks works too) and fires once with a ``Failure`` 
 - ``out_of_order``: the robot touches the task's object while a subtask ordered before ``hold_subtask`` has not
   latched (open_box: the right hand reaches the toy while the lid is not open yet -- traced, a policy that knocked
   the toy about inside a half-open box and then carried nothing to the pad; the expert never touches it early);
+- ``blocked``: an arm is stopped short of its command -- the palm where the commanded joints put it is more than
+  ``blocked_m`` from where the measured joints put it for ``blocked_s`` seconds (``TaskSample.arm_gap_m``; no rule
+  without it). Traced on the shipped open_box policy: most of its failures at score 4 are a right hand whose finger
+  lands on the box's back-wall rim 4-5 cm above the grasp height; the arm keeps commanding the grasp height, the
+  hand closes on nothing "on time", lifts and holds still -- the stall rule saw it 10 s later. The scripted expert's
+  largest gap held for 0.5 s is 0.044 m (it presses its fingers onto the box floor); the stuck policy's 0.07-0.08;
 - ``timeout``: ``timeout_fraction`` of the task's ``max_steps`` have passed without success.
 
 Nothing fires after success. ``DETECTOR_CONFIGS`` holds per-task defaults; ``detector_config(task)`` lists the
@@ -24,7 +30,7 @@ from typing import Mapping
 
 from shared.action_layout import CONTROL_DT
 
-REASONS = ("stalled", "dropped", "out_of_order", "timeout")
+REASONS = ("stalled", "dropped", "out_of_order", "blocked", "timeout")
 
 
 @dataclass(frozen=True)
@@ -33,12 +39,14 @@ class DetectorConfig:
     drop_s: float = 0.5  # the grasped object not held this long -> dropped
     grasp_confirm_s: float = 0.3  # held this long counts as grasped (before the hold subtask latches)
     timeout_fraction: float = 0.5  # of max_steps without success -> timeout
+    blocked_m: float = 0.06  # commanded-vs-measured palm distance beyond this ...
+    blocked_s: float = 0.5  # ... for this long -> blocked
     hold_subtask: str | None = None  # the subtask whose condition needs the object held (None: no drop rule)
     dt: float = CONTROL_DT  # seconds per episode step
     rules: tuple[str, ...] = REASONS  # the rules that may fire
 
     def __post_init__(self):
-        for name in ("stall_s", "drop_s", "grasp_confirm_s", "dt"):
+        for name in ("stall_s", "drop_s", "grasp_confirm_s", "dt", "blocked_m", "blocked_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
         if not 0.0 < self.timeout_fraction <= 1.0:
@@ -71,22 +79,27 @@ def detector_config(task: str) -> DetectorConfig:
 @dataclass(frozen=True)
 class TaskSample:
     """What the detector sees of one tick: the task status (``MujocoRobot.task_status()``: step, score, success,
-    latched subtasks in order) and whether the robot holds the task's object now (None: unknown)."""
+    latched subtasks in order), whether the robot holds the task's object now, and the largest distance over the
+    arms between the palm at the commanded and at the measured joints [m] (``scene.arm_gap``; None: unknown)."""
 
     step: int
     score: int
     success: bool
     subtasks: Mapping[str, bool] = field(default_factory=dict)
     held: bool | None = None
+    arm_gap_m: float | None = None
 
     @classmethod
-    def from_status(cls, status: Mapping, held: bool | None = None) -> "TaskSample":
+    def from_status(cls, status: Mapping, held: bool | None = None, arm_gap_m: float | None = None) -> "TaskSample":
         """From a task-status dict (the robot's ``task_status()`` or the episode API's status reply)."""
         for name in ("step", "score", "success", "subtasks"):
             if name not in status:
                 raise ValueError(f"status.{name}: missing (got keys {sorted(status)})")
+        gap = arm_gap_m if arm_gap_m is not None else status.get("arm_gap_m")
+        if gap is not None and (isinstance(gap, bool) or not isinstance(gap, (int, float)) or not gap >= 0):
+            raise ValueError(f"status.arm_gap_m: a distance >= 0 in metres or null, got {gap!r}")
         return cls(int(status["step"]), int(status["score"]), bool(status["success"]), dict(status["subtasks"]),
-                   held if held is not None else status.get("held"))
+                   held if held is not None else status.get("held"), None if gap is None else float(gap))
 
 
 @dataclass(frozen=True)
@@ -110,6 +123,7 @@ class FailureDetector:
         self._held_since: int | None = None  # step the current hold began
         self._grasped = False
         self._last_held: int | None = None  # last step the object was held (after the grasp)
+        self._gap_since: int | None = None  # step the arm gap first exceeded blocked_m (this time)
 
     def update(self, s: TaskSample) -> Failure | None:
         """Feed one sample; the Failure the first time a rule holds (and the same one after), else None."""
@@ -127,6 +141,10 @@ class FailureDetector:
         early = self._not_yet_done(s) if "out_of_order" in rules and s.held else []
         if early:
             return self._fire("out_of_order", s, f"the object touched before {', '.join(early)} (score {s.score})")
+        if "blocked" in rules and self._blocked(s):
+            return self._fire("blocked", s, f"an arm {s.arm_gap_m:.3f} m short of its command since step "
+                                            f"{self._gap_since} (> {c.blocked_m:g} m for >= {c.blocked_s:g} s; "
+                                            f"score {s.score})")
         if "stalled" in rules and (s.step - self._progress_step) * c.dt >= c.stall_s:
             return self._fire("stalled", s, f"score {s.score} unchanged since step {self._progress_step} "
                                             f"({(s.step - self._progress_step) * c.dt:.2f} s >= {c.stall_s} s)")
@@ -147,6 +165,14 @@ class FailureDetector:
             self._grasped = True
         if self._grasped and (s.held or self._last_held is None):
             self._last_held = s.step
+
+    def _blocked(self, s: TaskSample) -> bool:
+        c = self.config
+        if s.arm_gap_m is None or s.arm_gap_m <= c.blocked_m:
+            self._gap_since = None
+            return False
+        self._gap_since = s.step if self._gap_since is None else self._gap_since
+        return (s.step - self._gap_since) * c.dt >= c.blocked_s
 
     def _around_hold(self, s: TaskSample) -> tuple[list[str], list[str]]:
         """The subtasks ordered before and after the hold subtask (both empty when it is not among them)."""

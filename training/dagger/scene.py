@@ -13,7 +13,11 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
+from functools import lru_cache
+
+from robot_model.kinematics import ArmKinematics
 from services.robot_sim.mujoco_robot import MujocoRobot
+from shared import action_layout as al
 from training.dagger.detector import TaskSample
 
 OBJECTS = {"pick_place": "block", "open_box": "toy"}  # the object each task's hand must carry
@@ -34,8 +38,28 @@ def object_held(robot: MujocoRobot) -> bool:
         return bool(robot.task.robot_touches(robot.data, gid))
 
 
+@lru_cache(maxsize=None)
+def _palm_kinematics(side: str) -> ArmKinematics:
+    return ArmKinematics(side)
+
+
+def arm_gap(q: np.ndarray, command: np.ndarray) -> float:
+    """The largest distance over the two arms between the palm at the commanded and at the measured arm joints [m]
+    (the arm's own FK: what a real robot knows too; 24-channel robot-unit vectors)."""
+    q, command = np.asarray(q, float), np.asarray(command, float)
+    if q.shape != (al.ACTION_DIM,) or command.shape != (al.ACTION_DIM,):
+        raise ValueError(f"q and command: ({al.ACTION_DIM},) each, got {q.shape} and {command.shape}")
+    gaps = []
+    for side, sl in (("left", al.LEFT_ARM), ("right", al.RIGHT_ARM)):
+        kin = _palm_kinematics(side)
+        gaps.append(float(np.linalg.norm(kin.fk(command[sl]).translation - kin.fk(q[sl]).translation)))
+    return max(gaps)
+
+
 def task_sample(robot: MujocoRobot) -> TaskSample:
-    return TaskSample.from_status(robot.task_status(), held=object_held(robot))
+    state = robot.read_state()
+    return TaskSample.from_status(robot.task_status(), held=object_held(robot),
+                                  arm_gap_m=arm_gap(state.q, state.last_command))
 
 
 @dataclass(frozen=True)

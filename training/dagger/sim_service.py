@@ -1,6 +1,7 @@
 """``python -m training.dagger.sim_service [robot_sim flags]``: the robot_sim service itself (its ``main``, runtime,
 node and HTTP app), with a MuJoCo backend whose task status also carries what the DAgger loop needs to plan a
-recovery from the robot's current state: ``held`` (the task's object touched by the robot) and ``scene``
+recovery from the robot's current state: ``held`` (the task's object touched by the robot), ``arm_gap_m`` (the
+commanded-vs-measured palm distance the detector's ``blocked`` rule reads, ``scene.arm_gap``) and ``scene``
 (``training.dagger.scene.SceneState``: the physics state, latched subtasks, the command). The episode API's
 ``{"op": "status"}`` reply returns ``task_status()``, so a client reads both over Zenoh.
 
@@ -16,14 +17,16 @@ from services.robot_sim.__main__ import main as robot_sim_main, mujoco_robot
 from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.settings import RobotSimSettings
-from training.dagger.scene import capture, object_held
+from training.dagger.scene import arm_gap, capture, object_held
 
 
 class SceneReportingRobot(MujocoRobot):
     def task_status(self) -> dict:
         with self.lock:
             status = super().task_status()
-            return {**status, "held": object_held(self), "scene": capture(self, status=status).to_dict()}
+            state = self.read_state()
+            return {**status, "held": object_held(self), "arm_gap_m": arm_gap(state.q, state.last_command),
+                    "scene": capture(self, status=status).to_dict()}
 
 
 def scene_robot(settings: RobotSimSettings) -> SceneReportingRobot:

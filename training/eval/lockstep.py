@@ -16,6 +16,10 @@ is free -- an inference occupies it for ``max(1, latency_ticks)`` ticks -- and `
 step is at least k past the last served one. Images are rendered from the state of the tick they are published
 at (the service renders on a grabber thread at ``--camera-hz``, so its frames can be up to a tick older).
 
+Besides the task's end-state diagnostics each record carries ``arm_blocked_s``: the longest stretch an arm was
+held short of its command (the palm at the commanded joints more than the DAgger detector's ``blocked_m`` from
+the palm at the measured ones, ``training.dagger.scene.arm_gap``) -- on open_box, a hand resting on the box's rim.
+
 For a fixed seed list, task, object set and policy the results are identical run to run.
 """
 
@@ -38,6 +42,8 @@ from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.settings import RobotSimSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
+from training.dagger.detector import DetectorConfig
+from training.dagger.scene import arm_gap
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
 from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
@@ -149,6 +155,7 @@ class LockstepEvaluator:
         max_steps = o.max_steps or int(info["max_steps"])
         pending: list[tuple[int, ActionChunk]] = []  # (submit before this tick, chunk)
         free_at, last_step = rt.tick_index, None
+        blocked, longest, blocked_m = 0, 0, DetectorConfig().blocked_m  # ticks an arm is short of its command
         while rt.episode_step < max_steps:
             k = rt.tick_index
             for item in [p for p in pending if p[0] <= k]:
@@ -161,9 +168,13 @@ class LockstepEvaluator:
             if serve and obs.mode in SERVE_MODES:
                 pending.append((k + 1 + o.latency_ticks, self._infer(obs)))
                 free_at, last_step = k + max(1, o.latency_ticks), obs.step
+            state = self.robot.read_state()
+            blocked = blocked + 1 if arm_gap(state.q, state.last_command) > blocked_m else 0
+            longest = max(longest, blocked)
             if self.robot.task_status()["success"]:
                 break
-        status = {**self.robot.task_status(), "diagnostics": self.robot.task_diagnostics()}
+        status = {**self.robot.task_status(),
+                  "diagnostics": {**self.robot.task_diagnostics(), "arm_blocked_s": round(longest * dt, 4)}}
         return episode_record(seed, status, status["step"], time.perf_counter() - t0)
 
     def settings(self) -> dict:
