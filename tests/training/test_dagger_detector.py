@@ -225,3 +225,24 @@ def test_an_arm_pushed_into_the_table_fires_blocked_and_the_same_motion_in_free_
         assert fired(1.2) is None
         f = fired(2.6)
     assert f is not None and f.reason == "blocked"
+
+
+def test_the_dagger_sim_service_status_carries_the_arm_gap_the_process_loop_reads():
+    """robot_sim under DAgger reports ``arm_gap_m`` in its task status (the episode API's status reply), so
+    ``TaskSample.from_status`` gives the process loop's detector the blocked rule: 0 at rest, > 0 once a command
+    is ahead of the arm."""
+    import numpy as np
+
+    from services.robot_sim.config import SimConfig
+    from shared import action_layout as al
+    from training.dagger.sim_service import SceneReportingRobot
+
+    with SceneReportingRobot(SimConfig(task="open_box", render=False)) as robot:
+        robot.reset("open_box", 100000)
+        robot.send_joint_target(robot.read_state().q)
+        assert TaskSample.from_status(robot.task_status()).arm_gap_m == pytest.approx(0.0, abs=1e-3)
+        cmd = robot.read_state().q.copy()
+        cmd[al.RIGHT_ARM.start] += 0.3  # one 33 ms tick cannot turn the base this far
+        robot.send_joint_target(cmd)
+        assert TaskSample.from_status(robot.task_status()).arm_gap_m > 0.01
+        assert np.isfinite(robot.task_status()["arm_gap_m"])

@@ -14,6 +14,14 @@ from services.robot_sim.tasks.open_box import HANDLE_Z, LID_OPEN_M, LID_TRAVEL, 
 from services.robot_sim.tasks.script import HAND_OPEN, HAND_POWER, HAND_THUMB_IN, Waypoint, palm_down
 
 PULL_M = LID_TRAVEL - 0.015  # stop just short of the rail's end
+# The right hand comes down into the box with its fingers a little curled (thumb in, thumb flex half the fingers').
+# With them straight (HAND_THUMB_IN) the middle finger's tip hung over the back wall's rim: traced, the expert's hand
+# rested on it for 18 ticks on seed 100000 before sliding in, and with operator variation it stayed there (the arm
+# 6-8 cm short of its command, the grasp closing on nothing) on 3 of seeds 200000-200023 -- 20/24 solved, 44/48 over
+# 200000-200047; the policies trained on it failed the same way. Fingers at 0.1, 0.2, 0.3: 24/24 each (0.3: 48/48,
+# 0.25: 47/48, its miss a placement), never held on the rim; at 0.4 13/24 and at 0.5 2/24 (the fingertips land on
+# the toy's top). 0.2 is the middle of the range that works.
+TOY_PRESHAPE = np.array([0.95, 0.1, 0.2, 0.2, 0.2, 0.2])
 CARRY_Z = 0.20
 HELD = "toy"  # the body the right hand carries and the place moves aim at the pad
 
@@ -51,7 +59,7 @@ def plan(scene, starts) -> dict:
     lid_open = lambda s: _lid_is_open(s) and s.label("left") in ("retreat", "home", "done")  # noqa: E731
     right = [
         Waypoint(0.5, None, None, "wait_for_lid", wait_until=lid_open, timeout=20.0),
-        *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15),
+        *pick("toy", lift_to_z=WALL_H + TOY_HALF[2] + 0.12, hover_dz=0.15, preshape=TOY_PRESHAPE),
         *place(lambda s: s.task.pad_xy(s.robot.data), TOY_HALF[2], CARRY_Z, body=HELD),
         Waypoint(1.2, _fixed(starts["right"][0]), HAND_OPEN, "home", joint_space=True, home=True),
     ]
