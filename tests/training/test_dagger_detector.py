@@ -123,10 +123,13 @@ def test_status_dicts_are_read_and_a_missing_field_is_named():
 
 
 
-@pytest.mark.parametrize("task, seeds", [("pick_place", (200003,)), ("open_box", (200004, 200009))])
+@pytest.mark.parametrize("task, seeds", [("pick_place", (200003,)),
+                                         ("open_box", (200004, 200009, 200002, 200010, 200016))])
 def test_the_task_defaults_do_not_fire_on_the_scripted_expert(task, seeds):
     """A demonstrator doing the task is no failure: the slowest seeds measured (the longest wait between subtask
-    latches, 4.7 s / 6.9 s with operator variation) run to success without the default detector firing."""
+    latches, 4.7 s / 6.9 s with operator variation) run to success without the default detector firing.
+    open_box 200002 / 200010 / 200016: with the take-out's fingers straight the expert's hand stayed on the box's
+    rim there (blocked, and the seed failed); with the curled pre-shape they succeed."""
     from services.robot_sim.config import SimConfig
     from services.robot_sim.expert import Expert
     from services.robot_sim.mujoco_robot import MujocoRobot
