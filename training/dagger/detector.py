@@ -15,8 +15,9 @@ step, so a stream that skips ticks works too) and fires once with a ``Failure`` 
   ``blocked_m`` from where the measured joints put it for ``blocked_s`` seconds (``TaskSample.arm_gap_m``; no rule
   without it). Traced on the shipped open_box policy: most of its failures at score 4 are a right hand whose finger
   lands on the box's back-wall rim 4-5 cm above the grasp height; the arm keeps commanding the grasp height, the
-  hand closes on nothing "on time", lifts and holds still -- the stall rule saw it 10 s later. The scripted expert's
-  largest gap held for 0.5 s is 0.044 m (it presses its fingers onto the box floor); the stuck policy's 0.07-0.08;
+  hand closes on nothing "on time", lifts and holds still -- the stall rule saw it 10 s later. The scripted expert
+  with operator variation holds at most 0.047 m for 0.5 s (open_box, 24 seeds, all solved: it presses its fingers
+  onto the box floor; pick_place 0.037 m over 12); the stuck policy 0.07-0.08 m;
 - ``timeout``: ``timeout_fraction`` of the task's ``max_steps`` have passed without success.
 
 Nothing fires after success. ``DETECTOR_CONFIGS`` holds per-task defaults; ``detector_config(task)`` lists the

@@ -9,11 +9,10 @@ API's reply (``scene_robot.SceneReportingRobot``) as well as it is used in-proce
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
-
-from functools import lru_cache
 
 from robot_model.kinematics import ArmKinematics
 from services.robot_sim.mujoco_robot import MujocoRobot
