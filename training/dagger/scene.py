@@ -55,10 +55,14 @@ def arm_gap(q: np.ndarray, command: np.ndarray) -> float:
     return max(gaps)
 
 
-def task_sample(robot: MujocoRobot) -> TaskSample:
+def robot_arm_gap(robot: MujocoRobot) -> float:
+    """``arm_gap`` of the robot's measured joints and the command it executes now."""
     state = robot.read_state()
-    return TaskSample.from_status(robot.task_status(), held=object_held(robot),
-                                  arm_gap_m=arm_gap(state.q, state.last_command))
+    return arm_gap(state.q, state.last_command)
+
+
+def task_sample(robot: MujocoRobot) -> TaskSample:
+    return TaskSample.from_status(robot.task_status(), held=object_held(robot), arm_gap_m=robot_arm_gap(robot))
 
 
 @dataclass(frozen=True)

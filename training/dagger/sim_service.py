@@ -17,15 +17,14 @@ from services.robot_sim.__main__ import main as robot_sim_main, mujoco_robot
 from services.robot_sim.config import SimConfig
 from services.robot_sim.mujoco_robot import MujocoRobot
 from services.robot_sim.settings import RobotSimSettings
-from training.dagger.scene import arm_gap, capture, object_held
+from training.dagger.scene import capture, object_held, robot_arm_gap
 
 
 class SceneReportingRobot(MujocoRobot):
     def task_status(self) -> dict:
         with self.lock:
             status = super().task_status()
-            state = self.read_state()
-            return {**status, "held": object_held(self), "arm_gap_m": arm_gap(state.q, state.last_command),
+            return {**status, "held": object_held(self), "arm_gap_m": robot_arm_gap(self),
                     "scene": capture(self, status=status).to_dict()}
 
 

@@ -18,7 +18,8 @@ at (the service renders on a grabber thread at ``--camera-hz``, so its frames ca
 
 Besides the task's end-state diagnostics each record carries ``arm_blocked_s``: the longest stretch an arm was
 held short of its command (the palm at the commanded joints more than the DAgger detector's ``blocked_m`` from
-the palm at the measured ones, ``training.dagger.scene.arm_gap``) -- on open_box, a hand resting on the box's rim.
+the palm at the measured ones, ``training.dagger.scene.robot_arm_gap``) -- on open_box, a hand resting on the
+box's rim.
 
 For a fixed seed list, task, object set and policy the results are identical run to run.
 """
@@ -43,7 +44,7 @@ from services.robot_sim.settings import RobotSimSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.dagger.detector import DetectorConfig
-from training.dagger.scene import arm_gap
+from training.dagger.scene import robot_arm_gap
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
 from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
@@ -168,8 +169,7 @@ class LockstepEvaluator:
             if serve and obs.mode in SERVE_MODES:
                 pending.append((k + 1 + o.latency_ticks, self._infer(obs)))
                 free_at, last_step = k + max(1, o.latency_ticks), obs.step
-            state = self.robot.read_state()
-            blocked = blocked + 1 if arm_gap(state.q, state.last_command) > blocked_m else 0
+            blocked = blocked + 1 if robot_arm_gap(self.robot) > blocked_m else 0
             longest = max(longest, blocked)
             if self.robot.task_status()["success"]:
                 break
