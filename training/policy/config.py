@@ -74,6 +74,9 @@ _CONFIGS: dict[str, PolicyConfig] = {
     "cpu-small": PolicyConfig(),
     # cpu-small with 32 spatial-softmax keypoints per camera (one more prefix token each; +0.9 % parameters)
     "cpu-small-kp": PolicyConfig(name="cpu-small-kp", keypoints=32),
+    # cpu-small with each camera's 6x8 feature map pooled to 3x4 tokens instead of 2x2 (36 prefix image tokens, not
+    # 12): a finer grid keeps more of where the pad is; the parameters grow by the 8 more position embeddings only
+    "cpu-small-t34": PolicyConfig(name="cpu-small-t34", tokens_hw=(3, 4)),
     "gpu-base": PolicyConfig(
         name="gpu-base", input_hw=(224, 288), cnn_channels=(32, 64, 128, 256, 384), tokens_hw=(4, 4),
         vocab_buckets=32768, max_tokens=64, width=512, depth=8, heads=8, dropout=0.1,
