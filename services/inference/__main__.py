@@ -40,7 +40,8 @@ def build_settings(argv: list[str] | None = None) -> InferenceSettings:
 
 
 def make_host(s: InferenceSettings) -> PolicyHost:
-    kw = dict(device=s.device, seed=s.seed, num_steps=s.num_steps, clip_actions=s.clip_actions)
+    kw = dict(device=s.device, seed=s.seed, num_steps=s.num_steps, clip_actions=s.clip_actions,
+              noise_scale=s.noise_scale)
     if s.checkpoint is not None:
         policy = LocalModelPolicy.from_checkpoint(s.checkpoint, **kw)
     else:

@@ -25,6 +25,7 @@ from shared.messages import ActionChunk, Observation
 from training.device import select_device
 from training.policy import PolicyModel, get_config, load_checkpoint
 from training.policy.encoders import resize_image
+from training.policy.model import check_noise_scale
 
 
 def _inner_f32(limit: np.ndarray, toward: float) -> np.ndarray:
@@ -121,18 +122,20 @@ class LocalModelPolicy:
 
     def __init__(self, model: PolicyModel, *, policy_id: str, trained: bool, seed: int = 0,
                  num_steps: int | None = None, clip_actions: bool = True, checkpoint: str | None = None,
-                 extra: dict[str, Any] | None = None):
+                 extra: dict[str, Any] | None = None, noise_scale: float = 1.0):
         self.model = model.eval()
         self.config = model.config
         if self.config.action_dim != ACTION_DIM:
             raise ValueError(f"policy action_dim {self.config.action_dim} != contract's {ACTION_DIM}")
         self.seed, self.clip_actions = int(seed), clip_actions
         self.num_steps = int(num_steps or self.config.num_steps)
+        self.noise_scale = check_noise_scale(noise_scale)  # 1: as trained; < 1: a lower sampling temperature
         self._lock = threading.Lock()
         self.metadata: dict[str, Any] = {
             "policy_id": policy_id, "trained": trained, "checkpoint": checkpoint, "model": self.config.name,
             "parameters": model.num_parameters(), "device": str(model.device), "action_dim": ACTION_DIM,
             "horizon": self.config.horizon, "dt": CONTROL_DT, "num_steps": self.num_steps, "noise_seed": self.seed,
+            "noise_scale": self.noise_scale,
             "cameras": list(self.config.cameras), "camera_hw": list(self.config.camera_hw),
             "action_names": list(NAMES), "clip_actions": clip_actions, "extra": extra or {},
         }
@@ -161,7 +164,8 @@ class LocalModelPolicy:
         dev = self.model.device
         gen = torch.Generator(device=dev).manual_seed(noise_seed(self.seed, obs))
         with self._lock, torch.inference_mode():
-            out = self.model.sample(batch, self.num_steps, generator=gen)[0].float().cpu().numpy()
+            out = self.model.sample(batch, self.num_steps, generator=gen,
+                                    noise_scale=self.noise_scale)[0].float().cpu().numpy()
         if not np.isfinite(out).all():
             raise RuntimeError("the model produced non-finite actions")
         return np.clip(out, LOWER32, UPPER32) if self.clip_actions else out

@@ -43,6 +43,8 @@ class InferenceSettings(BaseSettings):
     config: str = Field("cpu-small", description="model config of the fresh model (cpu-small, gpu-base, ...)")
     seed: int = Field(0, description="weight init of the fresh model and base of the per-observation noise seed")
     num_steps: int | None = Field(None, ge=1, le=1000, description="flow-matching Euler steps (default: config's)")
+    noise_scale: float = Field(1.0, ge=0.0, le=10.0,
+                               description="flow-matching start noise x this (1: as trained; 0: deterministic)")
     device: str = Field("auto", description="auto | cpu | cuda | cuda:N")
     torch_threads: int = Field(1, ge=1, le=256, description="torch CPU threads (1 is fastest on shared CPUs)")
     clip_actions: bool = Field(True, description="clip chunks to the joint / hand limits")

@@ -47,6 +47,8 @@ def parser() -> argparse.ArgumentParser:
                     help="lock-step: a chunk arrives this many ticks after its observation's next tick")
     ap.add_argument("--image-format", default=LockstepOptions.image_format, choices=("jpeg", "png", "raw"),
                     help="lock-step: the bus codec applied to observations")
+    ap.add_argument("--noise-scale", type=float, default=LockstepOptions.noise_scale,
+                    help="the policy's flow-matching start noise x this (1: as trained; 0: deterministic)")
     ap.add_argument("--fresh", action="store_true",
                     help="do not reuse the episodes in --out's journal (it is renamed, not deleted)")
     ap.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
@@ -71,6 +73,10 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag}: must be >= {low}, got {v}")
     if a.max_steps is not None and a.max_steps < 1:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
+    if not 0.0 <= a.noise_scale <= 10.0:  # also refuses nan
+        ap.error(f"--noise-scale: must be in [0, 10], got {a.noise_scale}")
+    if a.expert and a.noise_scale != 1.0:
+        ap.error("--noise-scale: the scripted expert samples no noise")
     set_torch_threads(a.torch_threads)
     seeds = eval_seeds(a.episodes, a.seed_base)
     out = a.out or Path("runs/eval") / f"{a.task}-{a.objects}-{a.evaluator}"
@@ -79,13 +85,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if a.evaluator == "lockstep":
         opts = LockstepOptions(cadence=a.cadence, every_k=a.every_k, latency_ticks=a.latency_ticks,
-                               max_steps=a.max_steps, image_format=a.image_format)
+                               max_steps=a.max_steps, image_format=a.image_format, noise_scale=a.noise_scale)
         report = evaluate_lockstep(EXPERT if a.expert else str(a.checkpoint), a.task, seeds, objects=a.objects,
                                    options=opts, device=a.device, progress=print_progress, journal_dir=out,
                                    workers=a.workers)
     else:
         opts = ServicesOptions(cadence=a.cadence, every_k=a.every_k, max_steps=a.max_steps, device=a.device,
-                               torch_threads=a.torch_threads)
+                               torch_threads=a.torch_threads, noise_scale=a.noise_scale)
         report = evaluate_services(a.checkpoint, a.task, seeds, objects=a.objects, options=opts,
                                    progress=print_progress, journal_dir=out, workers=a.workers)
     report["wall_s"] = round(time.perf_counter() - t0, 3)  # start-up included, reused episodes not

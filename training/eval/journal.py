@@ -13,6 +13,7 @@ but not reused.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -29,6 +30,20 @@ def checkpoint_sha256(path: str | Path | None) -> str | None:
     if path is None or not Path(path).is_file():
         return None
     return file_digest(path)[1]
+
+
+# options added after journals were written, at the value every earlier episode ran with: left out of the key there,
+# so those journals still match
+_LATER_OPTIONS = {"noise_scale": 1.0}
+
+
+def options_settings(options) -> dict:
+    """An evaluator's options (a dataclass) as the journal key's settings."""
+    d = dataclasses.asdict(options)
+    for name, old in _LATER_OPTIONS.items():
+        if name in d and d[name] == old:
+            del d[name]
+    return d
 
 
 def eval_key(evaluator: str, task: str, objects: str, checkpoint_sha: str | None, policy_id: str,

@@ -27,7 +27,7 @@ For a fixed seed list, task, object set and policy the results are identical run
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -45,10 +45,11 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.dagger.detector import DetectorConfig
 from training.dagger.scene import robot_arm_gap
-from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
+from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key, options_settings
 from training.eval.policies import EXPERT, PolicySpec, make_policy, policy_view
 from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.eval.workers import run_parallel, worker_config
+from training.policy.model import check_noise_scale
 
 _INFER = InferenceSettings.model_fields
 _ROBOT = RobotSimSettings.model_fields
@@ -65,6 +66,7 @@ class LockstepOptions:
     max_steps: int | None = None  # None: the task's episode budget
     image_format: Literal["jpeg", "png", "raw"] = _ROBOT["image_format"].default
     jpeg_quality: int = _ROBOT["jpeg_quality"].default
+    noise_scale: float = _INFER["noise_scale"].default  # the policy's start noise x this (1: as trained)
 
     def __post_init__(self):
         if self.cadence not in ("asap", "every_k"):
@@ -78,6 +80,7 @@ class LockstepOptions:
             raise ValueError(f"max_steps: must be a positive integer or None, got {self.max_steps!r}")
         if self.image_format not in ("jpeg", "png", "raw"):
             raise ValueError(f"image_format: unknown {self.image_format!r}; valid: jpeg, png, raw")
+        check_noise_scale(self.noise_scale)
 
 
 class _LastObservation:
@@ -111,7 +114,8 @@ class LockstepEvaluator:
             raise ValueError(f"task: unknown {task!r}; valid: {', '.join(task_names())}")
         self.task, self.objects, self.options = task, check_object_set(objects), options
         expert = isinstance(policy, str) and policy == EXPERT
-        resolved = None if expert else make_policy(policy, device=device, seed=noise_seed)
+        resolved = None if expert else make_policy(policy, device=device, seed=noise_seed,
+                                                   noise_scale=options.noise_scale)
         cameras, hw = policy_view(resolved) if resolved is not None else ((), (48, 64))
         self.checkpoint = str(policy) if isinstance(policy, (str, Path)) and not expert else None
         self.expert = expert
@@ -178,7 +182,8 @@ class LockstepEvaluator:
         return episode_record(seed, status, status["step"], time.perf_counter() - t0)
 
     def settings(self) -> dict:
-        return {**asdict(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
+        """What the episodes depend on besides the checkpoint and the seed (the journal's reuse key)."""
+        return {**options_settings(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
 
     def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "lockstep"``. ``progress(k, n, record)`` after each

@@ -87,16 +87,18 @@ class ExpertPolicy:
 
 
 def make_policy(spec: PolicySpec, robot: MujocoRobot | None = None, *, device: str = "auto",
-                seed: int = 0) -> Policy:
-    """The Policy for ``spec`` (see the module docstring); ``robot`` is needed by the expert only."""
+                seed: int = 0, noise_scale: float = 1.0) -> Policy:
+    """The Policy for ``spec`` (see the module docstring); ``robot`` is needed by the expert only; ``noise_scale``
+    applies to a checkpoint or a PolicyModel (``LocalModelPolicy``)."""
     if isinstance(spec, str) and spec == EXPERT:
         if robot is None:
             raise ValueError("policy: the scripted expert needs the evaluator's robot")
         return ExpertPolicy(robot)
     if isinstance(spec, (str, Path)):
-        return LocalModelPolicy.from_checkpoint(spec, device=device, seed=seed)
+        return LocalModelPolicy.from_checkpoint(spec, device=device, seed=seed, noise_scale=noise_scale)
     if isinstance(spec, PolicyModel):
-        return LocalModelPolicy(spec, policy_id=f"{spec.config.name}-in-process", trained=False, seed=seed)
+        return LocalModelPolicy(spec, policy_id=f"{spec.config.name}-in-process", trained=False, seed=seed,
+                                noise_scale=noise_scale)
     if isinstance(spec, Policy):
         return spec
     if callable(spec):

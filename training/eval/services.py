@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -26,7 +26,8 @@ from services.inference.settings import InferenceSettings
 from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
-from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key
+from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key, options_settings
+from training.policy.model import check_noise_scale
 from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
@@ -43,6 +44,7 @@ class ServicesOptions:
     max_steps: int | None = None  # None: the task's episode budget
     device: str = "auto"
     torch_threads: int = 1
+    noise_scale: float = _INFER["noise_scale"].default  # the inference service's --noise-scale
     camera_hz: float = 30.0
     startup_timeout_s: float = 180.0
 
@@ -52,6 +54,7 @@ class ServicesOptions:
         if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
                                            or self.max_steps < 1):
             raise ValueError(f"max_steps: must be a positive integer or None, got {self.max_steps!r}")
+        check_noise_scale(self.noise_scale)
 
 
 def policy_config(checkpoint: str | Path) -> tuple[PolicyConfig, str]:
@@ -129,7 +132,8 @@ class ServicesEvaluator:
                             "--no-http", env=env, name="robot_sim")
             infer = Service("services.inference", "--checkpoint", self.checkpoint, "--no-http",
                             "--instance", INSTANCE, "--cadence", o.cadence, "--every-k", str(o.every_k),
-                            "--device", o.device, "--torch-threads", str(o.torch_threads), env=env,
+                            "--device", o.device, "--torch-threads", str(o.torch_threads),
+                            "--noise-scale", str(o.noise_scale), env=env,
                             name="inference")
             self.services += [robot, infer]
             robot.wait_line("READY", o.startup_timeout_s)
@@ -155,7 +159,7 @@ class ServicesEvaluator:
         """The evaluation's settings (the journal key); ``parallel_stacks`` only when several stacks shared the
         machine -- in a wall-clock loop that changes the timing, so their episodes are kept apart."""
         extra = {"parallel_stacks": stacks} if stacks > 1 else {}
-        return {**asdict(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw),
+        return {**options_settings(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw),
                 **extra}
 
     def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:

@@ -16,6 +16,8 @@ Batch format (shared with training):
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -25,6 +27,13 @@ from training.policy.encoders import ImageEncoder, InstructionEncoder, StateEnco
 from training.policy.flow import euler_integrate, flow_interpolate, flow_matching_loss, sample_flow_time
 from training.policy.stats import NormStats, denormalize_actions, normalize_actions
 
+
+
+def check_noise_scale(v) -> float:
+    """``noise_scale`` as a float in [0, 10]; ValueError naming it otherwise."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.0 <= v <= 10.0:
+        raise ValueError(f"noise_scale: must be a number in [0, 10], got {v!r}")
+    return float(v)
 
 class Block(nn.Module):
     """Pre-norm transformer block whose attention can reuse cached prefix keys/values."""
@@ -137,16 +146,19 @@ class PolicyModel(nn.Module):
         return self.loss(batch, noise=noise, time=time)
 
     def sample(self, batch: dict, num_steps: int | None = None, generator: torch.Generator | None = None,
-               noise: torch.Tensor | None = None) -> torch.Tensor:
+               noise: torch.Tensor | None = None, noise_scale: float = 1.0) -> torch.Tensor:
         """An action chunk (B, horizon, d_a) in robot units: Euler integration of the learned velocity field from
-        Gaussian noise (drawn from ``generator`` unless ``noise`` (B, horizon, d_a) is given)."""
+        Gaussian noise (drawn from ``generator`` unless ``noise`` (B, horizon, d_a) is given), multiplied by
+        ``noise_scale`` (1: the training distribution; 0: every chunk starts from the noise's mean, so the policy
+        is deterministic; in between: a lower sampling temperature)."""
+        noise_scale = check_noise_scale(noise_scale)
         cfg = self.config
         cache = self.encode_prefix(batch)
         b = cache[0][0].shape[0]
         if noise is None:
             gdev = generator.device if generator is not None else self.device
             noise = torch.randn((b, cfg.horizon, cfg.action_dim), generator=generator, device=gdev)
-        x0 = noise.to(self.device, torch.float32)
+        x0 = noise.to(self.device, torch.float32) * noise_scale
         x1 = euler_integrate(lambda x, t: self.velocity(x, t, cache), x0, num_steps or cfg.num_steps)
         return denormalize_actions(x1, self.action_mean, self.action_std)
 
