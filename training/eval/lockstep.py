@@ -183,7 +183,8 @@ class LockstepEvaluator:
 
     def settings(self) -> dict:
         """What the episodes depend on besides the checkpoint and the seed (the journal's reuse key)."""
-        return {**options_settings(self.options), "cameras": list(self.cameras), "image_hw": list(self.robot.config.image_hw)}
+        return {**options_settings(self.options), "cameras": list(self.cameras),
+                "image_hw": list(self.robot.config.image_hw)}
 
     def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "lockstep"``. ``progress(k, n, record)`` after each

@@ -27,10 +27,10 @@ from services.robot_sim.tasks import task_names
 from services.robot_sim.tasks.object_sets import check_object_set
 from training.processes import Service, free_port, wait_for
 from training.eval.journal import EvalJournal, checkpoint_sha256, eval_key, options_settings
-from training.policy.model import check_noise_scale
 from training.eval.report import check_workers, episode_record, run_seeds, run_seeds_out_of_order, summary
 from training.policy.checkpoint import read_metadata
 from training.policy.config import PolicyConfig
+from training.policy.model import check_noise_scale
 
 ROBOT_ID = "eval0"
 INSTANCE = "eval"
@@ -159,8 +159,8 @@ class ServicesEvaluator:
         """The evaluation's settings (the journal key); ``parallel_stacks`` only when several stacks shared the
         machine -- in a wall-clock loop that changes the timing, so their episodes are kept apart."""
         extra = {"parallel_stacks": stacks} if stacks > 1 else {}
-        return {**options_settings(self.options), "cameras": list(self.config.cameras), "image_hw": list(self.config.camera_hw),
-                **extra}
+        return {**options_settings(self.options), "cameras": list(self.config.cameras),
+                "image_hw": list(self.config.camera_hw), **extra}
 
     def run(self, seeds: list[int], progress=None, journal_dir: str | Path | None = None, workers: int = 1) -> dict:
         """Every seed in order; the report tagged ``"evaluator": "services"``. ``progress(k, n, record)`` after each
