@@ -26,6 +26,7 @@ from training.eval.policies import EXPERT
 from training.eval.journal import set_aside
 from training.eval.report import DEFAULT_SEED_BASE, EVALUATORS, eval_seeds, print_progress, write_report
 from training.eval.services import ServicesOptions, evaluate_services
+from training.policy.model import check_noise_scale
 from training.threads import set_torch_threads, thread_count
 
 
@@ -73,7 +74,9 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag}: must be >= {low}, got {v}")
     if a.max_steps is not None and a.max_steps < 1:
         ap.error(f"--max-steps: must be >= 1, got {a.max_steps}")
-    if not 0.0 <= a.noise_scale <= 10.0:  # also refuses nan
+    try:
+        check_noise_scale(a.noise_scale)  # the model's own check (also refuses nan)
+    except ValueError:
         ap.error(f"--noise-scale: must be in [0, 10], got {a.noise_scale}")
     if a.expert and a.noise_scale != 1.0:
         ap.error("--noise-scale: the scripted expert samples no noise")
